@@ -16,6 +16,8 @@ pub enum Error {
     #[error(transparent)]
     Eval(#[from] crate::eval::EvalError),
     #[error(transparent)]
+    Inverse(#[from] crate::inverse::InverseError),
+    #[error(transparent)]
     Io(#[from] crate::io::IoError),
     /// A command-line argument that parses but makes no sense (e.g. a negative duration).
     #[error("invalid argument: {0}")]

@@ -36,6 +36,7 @@ pub mod codebook;
 pub mod control;
 pub mod error;
 pub mod eval;
+pub mod inverse;
 pub mod io;
 pub mod model;
 pub mod svg;

@@ -30,6 +30,8 @@ enum Command {
     Codebook(cli::codebook::CodebookArgs),
     /// Formant and F0 tracks of a WAV recording.
     Formants(cli::formants::FormantsArgs),
+    /// Estimate muscle activations, vocal-tract shapes and targets from a WAV recording.
+    Invert(cli::invert::InvertArgs),
 }
 
 fn main() -> ExitCode {
@@ -40,6 +42,7 @@ fn main() -> ExitCode {
         Command::Articulate(args) => cli::articulate::run(args),
         Command::Codebook(args) => cli::codebook::run(args),
         Command::Formants(args) => cli::formants::run(args),
+        Command::Invert(args) => cli::invert::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -56,18 +56,7 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
         .map_or(ChannelSelect::Mix, ChannelSelect::Index);
 
     // Everything that can be wrong with the input is found before any output file exists.
-    let info = analysis::probe_wav(&args.input)?;
-    settings.analysis_rate_hz(info.sample_rate_hz)?;
-    if let ChannelSelect::Index(c) = channel {
-        if c >= info.channels {
-            return Err(analysis::AnalysisError::Channel {
-                path: args.input.clone(),
-                channel: c,
-                channels: info.channels,
-            }
-            .into());
-        }
-    }
+    super::probe_input(&args.input, &settings, channel)?;
 
     let keep = args.svg.is_some();
     let mut track = Track::default();

@@ -3,6 +3,7 @@
 pub mod articulate;
 pub mod codebook;
 pub mod formants;
+pub mod invert;
 pub mod simulate;
 pub mod tube;
 
@@ -28,4 +29,27 @@ pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), vti
         w.write_all(b"\n").map_err(|e| IoError::write(path, e))?;
         Ok(())
     })
+}
+
+/// Check a WAV input against the analysis settings and the channel choice before any work or
+/// output: readable, supported rate, existing channel.
+pub fn probe_input(
+    path: &Path,
+    settings: &vtinv::analysis::AnalysisSettings,
+    channel: vtinv::analysis::ChannelSelect,
+) -> Result<vtinv::analysis::AudioInfo, vtinv::Error> {
+    use vtinv::analysis::{probe_wav, AnalysisError, ChannelSelect};
+    let info = probe_wav(path)?;
+    settings.analysis_rate_hz(info.sample_rate_hz)?;
+    if let ChannelSelect::Index(c) = channel {
+        if c >= info.channels {
+            return Err(AnalysisError::Channel {
+                path: path.to_path_buf(),
+                channel: c,
+                channels: info.channels,
+            }
+            .into());
+        }
+    }
+    Ok(info)
 }

@@ -25,9 +25,10 @@
 //! [`super::read_expecting`]) when any of those changes.
 //!
 //! ## Default sampling ([`default_sampling`])
-//! The 17 tongue and jaw muscles the controller drives and OO sample [0, 1], except the jaw
-//! closers (TEa, TEp, MP, LPs) which sample [0, 0.8] so that fewer entries clench the teeth;
-//! the passive muscles MAS, SH, STH, SP are fixed at 0. The speaker's antagonist pairs apply.
+//! The 12 tongue and jaw muscles the controller drives (GGa GGm GGp HG SG SL IL DIG LPi TEa
+//! MP TEp) and OO sample [0, 1], except the jaw closers (TEa, TEp, MP) which sample [0, 0.8]
+//! so that fewer entries clench the teeth; the passive muscles MAS, SH, STH, SP and the
+//! muscles the controller does not drive (T, V, GH, MH, LPs) are fixed at 0. The speaker's antagonist pairs apply.
 //! A fraction of entries is drawn in balls around vowel-like MAPs ([`VOWEL_CENTRES`]).
 
 use super::sampling::{SamplingSpec, SpeechCentres};
@@ -37,6 +38,7 @@ use crate::model::lips::lip_points;
 use crate::model::tract::{TractGrid, TractSettings};
 use crate::model::{
     static_equilibrium, Model, ModelError, Speaker, StaticSettings, StaticStatus, MODEL_REVISION,
+    V3,
 };
 use std::cell::RefCell;
 
@@ -59,6 +61,11 @@ const MODEL_POINTS: [&str; 7] = [
 
 /// Muscles fixed at 0 in the default sampling (passive in the controller).
 pub const PASSIVE_MUSCLES: [&str; 4] = ["MAS", "SH", "STH", "SP"];
+/// Muscles the target-based controller does not drive (see
+/// [`crate::control::ControlPoint::muscles`]), also fixed at 0: a codebook of the
+/// controller's 12 muscles and the lips is denser where speech is, and the inversion then
+/// explains a recording with the muscles the control strategy uses.
+pub const UNCONTROLLED_MUSCLES: [&str; 5] = ["T", "V", "GH", "MH", "LPs"];
 /// Jaw closers, sampled in [0, [`JAW_CLOSER_MAX`]].
 pub const JAW_CLOSERS: [&str; 4] = ["TEa", "TEp", "MP", "LPs"];
 pub const JAW_CLOSER_MAX: f64 = 0.8;
@@ -190,7 +197,8 @@ pub fn default_sampling(
     let n = layout.muscle_names.len();
     let mut spec = SamplingSpec::uniform(n);
     for (i, name) in layout.muscle_names.iter().enumerate() {
-        if PASSIVE_MUSCLES.contains(&name.as_str()) {
+        if PASSIVE_MUSCLES.contains(&name.as_str()) || UNCONTROLLED_MUSCLES.contains(&name.as_str())
+        {
             spec.ranges[i] = [0.0, 0.0];
         } else if JAW_CLOSERS.contains(&name.as_str()) {
             spec.ranges[i] = [0.0, JAW_CLOSER_MAX];
@@ -237,10 +245,42 @@ impl ForwardModel for ModelForward {
     }
 
     fn evaluate(&self, map: &[f64]) -> EntryData {
+        self.evaluate_from(map, None).0
+    }
+}
+
+impl ModelForward {
+    /// The tract grid of the area functions.
+    pub fn grid(&self) -> &TractGrid {
+        &self.grid
+    }
+
+    /// The static solver settings of the codebook pipeline.
+    pub fn static_settings(&self) -> &StaticSettings {
+        &self.statics
+    }
+
+    /// Formants and bandwidths (F1-F4, Hz) of an area function with this pipeline's transfer
+    /// and formant settings (`None` when fewer than four formants are found).
+    pub fn formants_of(
+        &self,
+        af: &crate::acoustics::AreaFunction,
+    ) -> Option<([f64; N_FORMANTS], [f64; N_FORMANTS])> {
+        self.formants(af)
+    }
+
+    /// [`ForwardModel::evaluate`] with the static solve started from `initial` (a nearby
+    /// equilibrium makes it several times faster); also returns the equilibrium positions
+    /// (`None` when the solve failed).
+    pub fn evaluate_from(
+        &self,
+        map: &[f64],
+        initial: Option<&[V3]>,
+    ) -> (EntryData, Option<Vec<V3>>) {
         let model = &self.model;
-        let sol = match static_equilibrium(model, &map.to_vec(), None, &self.statics) {
+        let sol = match static_equilibrium(model, &map.to_vec(), initial, &self.statics) {
             Ok(s) => s,
-            Err(_) => return self.failed(Flags::NON_CONVERGENCE),
+            Err(_) => return (self.failed(Flags::NON_CONVERGENCE), None),
         };
         let mut flags = 0u32;
         if sol.status != StaticStatus::Converged {
@@ -249,7 +289,15 @@ impl ForwardModel for ModelForward {
         if sol.contacts > 0 {
             flags |= Flags::CONTACT;
         }
-        let x = &sol.positions;
+        let data = self.evaluate_positions(&sol.positions, map, flags);
+        (data, Some(sol.positions))
+    }
+
+    /// Everything an entry stores, for given node positions (no static solve): area
+    /// function, formants, points. `flags` are OR-ed into the result's.
+    pub fn evaluate_positions(&self, x: &[V3], map: &[f64], flags: u32) -> EntryData {
+        let model = &self.model;
+        let mut flags = flags;
         let shape = match self.grid.area_function(model, x, map) {
             Ok(s) => s,
             Err(_) => return self.failed(flags | Flags::NON_CONVERGENCE),

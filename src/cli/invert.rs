@@ -1,0 +1,364 @@
+//! `vtinv invert`: from a WAV recording to muscle activations, shapes and targets.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use vtinv::acoustics::{
+    normalize_peak, synthesize, write_wav, AreaFunction, Section, SynthesisSettings,
+};
+use vtinv::analysis::{self, AnalysisSettings, ChannelSelect};
+use vtinv::codebook::{self, Codebook, ModelForward};
+use vtinv::eval::fixture::{synth_txy, FixtureOptions};
+use vtinv::eval::xrmb::{write_txy, Pellet, PelletTrack};
+use vtinv::inverse::{self, Inversion, InversionSettings, Problem, Source};
+use vtinv::model::render;
+use vtinv::svg::{Panel, Svg};
+use vtinv::Error;
+
+/// The default codebook, embedded at build time (`codebooks/default.vtcb`), so the binary
+/// needs no data files.
+pub const DEFAULT_CODEBOOK: &[u8] = include_bytes!("../../codebooks/default.vtcb");
+
+#[derive(clap::Args)]
+pub struct InvertArgs {
+    /// Input WAV (as for `vtinv formants`).
+    pub input: PathBuf,
+    /// Codebook file; default: the embedded copy of codebooks/default.vtcb.
+    #[arg(long)]
+    pub codebook: Option<PathBuf>,
+    /// Result (JSON): per-frame activations, area functions, points, formants; targets.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Points as an XRMB-style .txy file (6866 us frames, micrometres).
+    #[arg(long)]
+    pub txy: Option<PathBuf>,
+    /// Picture: measured vs model formant tracks and midsagittal shapes (SVG).
+    #[arg(long)]
+    pub svg: Option<PathBuf>,
+    /// Resynthesis of the estimate (WAV, 16 kHz).
+    #[arg(long)]
+    pub wav: Option<PathBuf>,
+    /// Worker threads (default: all cores). The result does not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Speaker anatomy (JSON); the codebook must have been built for it.
+    #[arg(long)]
+    pub speaker: Option<PathBuf>,
+    /// Codebook candidates per frame.
+    #[arg(long, default_value_t = InversionSettings::default().candidates)]
+    pub candidates: usize,
+    /// Analysis-by-synthesis iterations of the dynamic re-simulation (0: static only).
+    #[arg(long, default_value_t = InversionSettings::default().dynamic_iterations)]
+    pub dynamic_iterations: usize,
+    /// Maximum formant of the analysis (Hz): 5000 for a man, about 5500 for a woman.
+    #[arg(long, default_value_t = 5000.0, allow_negative_numbers = true)]
+    pub max_formant: f64,
+    /// Analysis frame step (ms).
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
+    pub step_ms: f64,
+    /// Analyse only this channel (0 = first); default: mix to mono.
+    #[arg(long)]
+    pub channel: Option<u16>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(args: InvertArgs) -> Result<(), Error> {
+    let start = Instant::now();
+    if args.threads == Some(0) {
+        return Err(Error::InvalidArgument(
+            "--threads must be at least 1".into(),
+        ));
+    }
+    if !(args.step_ms.is_finite() && args.step_ms >= 1.0 && args.step_ms <= 100.0) {
+        return Err(Error::InvalidArgument(format!(
+            "--step-ms {}: must be 1-100 ms",
+            args.step_ms
+        )));
+    }
+    if !(args.max_formant.is_finite() && args.max_formant > 0.0) {
+        return Err(Error::InvalidArgument(format!(
+            "--max-formant {}: must be a positive frequency in Hz",
+            args.max_formant
+        )));
+    }
+    let settings = InversionSettings {
+        candidates: args.candidates,
+        dynamic_iterations: args.dynamic_iterations,
+        ..Default::default()
+    };
+    settings.validate()?;
+    let mut analysis_settings = AnalysisSettings::default();
+    analysis_settings.formant.max_formant_hz = args.max_formant;
+    analysis_settings.formant.time_step_s = args.step_ms / 1000.0;
+    let channel = args
+        .channel
+        .map_or(ChannelSelect::Mix, ChannelSelect::Index);
+    // Input checks first (WAV, codebook, model), before any work or output.
+    let info = super::probe_input(&args.input, &analysis_settings, channel)?;
+    let speaker = super::load_speaker(args.speaker.as_ref())?;
+    let forward = ModelForward::new(&speaker)?;
+    let (codebook, codebook_name) = load_codebook(args.codebook.as_deref(), &forward)?;
+    let problem = Problem::new(&forward, &speaker, &codebook)?;
+    let work = || -> Result<Inversion, Error> {
+        let (track, _) = analysis::analyse_wav(&args.input, channel, &analysis_settings)?;
+        let bar = progress_bar(args.quiet);
+        let progress = |stage: &str, done: usize, total: usize| {
+            if let Some(b) = &bar {
+                b.set_length(total as u64);
+                b.set_position(done as u64);
+                b.set_message(stage.to_string());
+            }
+        };
+        let inv = inverse::invert(&problem, &track, &settings, &progress)?;
+        if let Some(b) = bar {
+            b.finish_and_clear();
+        }
+        Ok(inv)
+    };
+    let mut inv = match args.threads {
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| codebook::CodebookError::ThreadPool(e.to_string()))?
+            .install(work)?,
+        None => work()?,
+    };
+    inv.codebook = codebook_name;
+    inv.summary.elapsed_s = start.elapsed().as_secs_f64();
+    if let Some(path) = &args.out {
+        super::write_json(path, &inv)?;
+    }
+    if let Some(path) = &args.txy {
+        write_points_txy(path, &inv)?;
+    }
+    if let Some(path) = &args.svg {
+        vtinv::io::write_bytes_atomic(path, picture(&forward, &inv, &args.input).as_bytes())?;
+    }
+    if let Some(path) = &args.wav {
+        resynthesise(path, &inv, info.duration_s())?;
+    }
+    print_summary(&inv, &args.input, info.duration_s());
+    Ok(())
+}
+
+/// The codebook of `--codebook`, or the embedded default; checked against the model.
+pub fn load_codebook(
+    path: Option<&Path>,
+    forward: &ModelForward,
+) -> Result<(Codebook, String), Error> {
+    use vtinv::codebook::ForwardModel;
+    match path {
+        Some(p) => Ok((
+            codebook::read_expecting(p, forward.fingerprint())?,
+            p.display().to_string(),
+        )),
+        None => {
+            let cb = Codebook::decode(Path::new("<embedded default codebook>"), DEFAULT_CODEBOOK)?;
+            Ok((cb, "default (embedded codebooks/default.vtcb)".into()))
+        }
+    }
+}
+
+fn progress_bar(quiet: bool) -> Option<indicatif::ProgressBar> {
+    if quiet {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:>8} [{bar:40}] {pos}/{len} frames {elapsed}")
+            .ok()?
+            .progress_chars("=> "),
+    );
+    Some(bar)
+}
+
+fn print_summary(inv: &Inversion, input: &Path, duration_s: f64) {
+    let s = &inv.summary;
+    let fmt = |e: &[Option<f64>; 4]| -> String {
+        e.iter()
+            .map(|v| v.map_or("-".to_string(), |v| format!("{v:.1} %")))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    println!(
+        "{}: {:.2} s, {} frames, {} voiced, {} inverted",
+        input.display(),
+        duration_s,
+        s.frames,
+        s.voiced_frames,
+        s.refined_frames
+    );
+    println!(
+        "  mean formant misfit F1-F4 (static):  {}",
+        fmt(&s.mean_formant_error_pct)
+    );
+    if let Some(d) = &s.dynamic_mean_formant_error_pct {
+        println!("  mean formant misfit F1-F4 (dynamic): {}", fmt(d));
+    }
+    if !inv.targets.is_empty() {
+        println!("  targets: {}", inv.targets.len() / 3);
+    }
+    if let Some(n) = &s.note {
+        println!("  note: {n}");
+    }
+    println!(
+        "  time taken: {:.2} s ({:.2} x real time)",
+        s.elapsed_s,
+        duration_s / s.elapsed_s.max(1e-9)
+    );
+}
+
+fn write_points_txy(path: &Path, inv: &Inversion) -> Result<(), Error> {
+    let times: Vec<f64> = inv.frames.iter().map(|f| f.time_s).collect();
+    let tracks: Vec<PelletTrack> = Pellet::ALL
+        .iter()
+        .map(|&p| PelletTrack {
+            pellet: p,
+            times_s: times.clone(),
+            points: inv
+                .frames
+                .iter()
+                .map(|f| {
+                    f.points_mm
+                        .as_ref()
+                        .and_then(|m| m.get(p.name()))
+                        .map(|v| [v[0] / 10.0, v[1] / 10.0])
+                })
+                .collect(),
+        })
+        .collect();
+    if times.is_empty() {
+        return Err(Error::InvalidArgument(
+            "--txy: the recording has no analysis frames".into(),
+        ));
+    }
+    let txy = synth_txy(&tracks, &FixtureOptions::default())?;
+    write_txy(path, &txy)?;
+    Ok(())
+}
+
+fn resynthesise(path: &Path, inv: &Inversion, duration_s: f64) -> Result<(), Error> {
+    let mut frames: Vec<(f64, AreaFunction)> = Vec::new();
+    for f in &inv.frames {
+        if let Some(a) = &f.area_function {
+            let secs: Vec<Section> = a
+                .length_cm
+                .iter()
+                .zip(&a.area_cm2)
+                .map(|(l, s)| Section::new(*l, s.max(0.0)))
+                .collect();
+            if let Ok(af) = AreaFunction::new(secs) {
+                frames.push((f.time_s, af));
+            }
+        }
+    }
+    if frames.is_empty() {
+        return Err(Error::InvalidArgument(
+            "--wav: no voiced frame was inverted, nothing to resynthesise".into(),
+        ));
+    }
+    let f0: Vec<(f64, f64)> = inv
+        .frames
+        .iter()
+        .map(|f| (f.time_s, f.f0_hz.unwrap_or(0.0)))
+        .collect();
+    let f0_at = move |t: f64| -> f64 {
+        let k = f0.partition_point(|p| p.0 <= t);
+        if k == 0 || k >= f0.len() {
+            return 0.0;
+        }
+        let (a, b) = (f0[k - 1], f0[k]);
+        if a.1 <= 0.0 || b.1 <= 0.0 {
+            return 0.0;
+        }
+        a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0)
+    };
+    let settings = SynthesisSettings {
+        sample_rate_hz: 16000,
+        ..Default::default()
+    };
+    let mut samples = synthesize(&frames, &f0_at, duration_s, &settings)?;
+    normalize_peak(&mut samples, 0.9);
+    write_wav(path, &samples, 16000)?;
+    Ok(())
+}
+
+/// Formant tracks (measured dots, model lines) over time, and midsagittal shapes at up to
+/// four instants spread over the static frames.
+fn picture(forward: &ModelForward, inv: &Inversion, input: &Path) -> String {
+    let mut svg = Svg::new(1200.0, 640.0);
+    let t_end = inv.frames.last().map_or(1.0, |f| f.time_s).max(0.1);
+    let tracks = Panel {
+        left: 70.0,
+        top: 40.0,
+        width: 620.0,
+        height: 540.0,
+        x_min: 0.0,
+        x_max: t_end,
+        y_min: 0.0,
+        y_max: 4500.0,
+    };
+    svg.axes(
+        &tracks,
+        "time (s)",
+        "frequency (Hz)",
+        &format!(
+            "{}: measured (dots) and model (lines) F1-F4",
+            input.display()
+        ),
+    );
+    let colours = ["#d62728", "#2ca02c", "#1f77b4", "#9467bd"];
+    for k in 0..4 {
+        for f in &inv.frames {
+            if let (true, Some(m)) = (f.voiced, f.formants_measured_hz[k]) {
+                svg.circle(&tracks, f.time_s, m, 1.5, "#888");
+            }
+        }
+        // Model lines, broken where a frame is not static.
+        let mut run: Vec<(f64, f64)> = Vec::new();
+        for f in &inv.frames {
+            match (f.source, f.formants_model_hz) {
+                (Source::Static, Some(m)) => run.push((f.time_s, m[k])),
+                _ => {
+                    if run.len() > 1 {
+                        svg.polyline(&tracks, &run, colours[k], 1.5);
+                    }
+                    run.clear();
+                }
+            }
+        }
+        if run.len() > 1 {
+            svg.polyline(&tracks, &run, colours[k], 1.5);
+        }
+    }
+    let shapes = Panel::equal_aspect(730.0, 40.0, 440.0, 540.0, (-11.0, 2.0), (-11.0, 3.0));
+    svg.axes(&shapes, "x (cm, anterior)", "y (cm)", "static shapes");
+    let statics: Vec<usize> = (0..inv.static_positions.len())
+        .filter(|&i| inv.static_positions[i].is_some())
+        .collect();
+    let shape_colours = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728"];
+    let n = statics.len().min(4);
+    for s in 0..n {
+        let i = statics[(s * statics.len()) / n.max(1)
+            + statics.len() / (2 * n.max(1)).min(statics.len() - 1)];
+        if let Some(x) = &inv.static_positions[i] {
+            render::draw_midsagittal(
+                &mut svg,
+                &shapes,
+                &forward.model,
+                x,
+                shape_colours[s],
+                s == 0,
+            );
+            svg.legend(
+                1000.0,
+                60.0 + 16.0 * s as f64,
+                shape_colours[s],
+                &format!("t = {:.2} s", inv.frames[i].time_s),
+            );
+        }
+    }
+    svg.finish()
+}

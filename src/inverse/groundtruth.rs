@@ -1,0 +1,86 @@
+//! Ground truth the model itself produces, for round-trip tests of the inversion: a target
+//! sequence is articulated by the dynamic model, synthesised to audio, and the true
+//! articulatory points are kept for scoring.
+
+use std::collections::BTreeMap;
+
+use crate::acoustics::{
+    area_function_of, normalize_peak, synthesize, AreaFunction, SynthesisSettings,
+};
+use crate::codebook::ModelForward;
+use crate::control::{
+    articulate, ArticulationFrame, ControllerSettings, MuscleWorkspace, TargetSequence,
+};
+
+use super::InverseError;
+
+/// A synthetic utterance with its articulatory truth.
+#[derive(Debug, Clone)]
+pub struct GroundTruth {
+    /// Samples (peak 0.9) at `sample_rate_hz`.
+    pub samples: Vec<f32>,
+    pub sample_rate_hz: u32,
+    /// Articulation frames of the dynamic model (every simulation step).
+    pub frames: Vec<ArticulationFrame>,
+}
+
+/// Glottal F0 of the synthetic utterances: a gentle declination from `f0_start_hz`.
+pub fn declining_f0(f0_start_hz: f64) -> impl Fn(f64) -> f64 {
+    move |t: f64| f0_start_hz * (1.0 - 0.08 * t).max(0.7)
+}
+
+/// Articulate `sequence` and synthesise it (voiced throughout, F0 from `f0`).
+pub fn generate(
+    forward: &ModelForward,
+    sequence: &TargetSequence,
+    f0: &dyn Fn(f64) -> f64,
+    sample_rate_hz: u32,
+) -> Result<GroundTruth, InverseError> {
+    let model = &forward.model;
+    let workspace = MuscleWorkspace::for_model(model)?;
+    let frames = articulate(
+        model,
+        &workspace,
+        sequence,
+        ControllerSettings::default(),
+        1,
+    )?;
+    let mut tracts: Vec<(f64, AreaFunction)> = Vec::new();
+    // Area functions every 5 ms (the synthesiser interpolates between them).
+    let every = (0.005 / ControllerSettings::default().step_s)
+        .round()
+        .max(1.0) as usize;
+    for (k, f) in frames.iter().enumerate() {
+        if k % every != 0 && k + 1 != frames.len() {
+            continue;
+        }
+        let shape = forward
+            .grid()
+            .area_function(model, &f.positions, &f.activations)?;
+        tracts.push((f.time_s, area_function_of(&shape)?));
+    }
+    let settings = SynthesisSettings {
+        sample_rate_hz,
+        ..Default::default()
+    };
+    let duration = frames.last().map_or(0.0, |f| f.time_s);
+    let mut samples = synthesize(&tracts, f0, duration, &settings)?;
+    normalize_peak(&mut samples, 0.9);
+    Ok(GroundTruth {
+        samples,
+        sample_rate_hz,
+        frames,
+    })
+}
+
+impl GroundTruth {
+    /// The model's named points (mm, incisor frame, codebook names T1-T4, MNI, MNM) at time
+    /// `t` (nearest simulation frame).
+    pub fn points_mm_at(&self, forward: &ModelForward, t: f64) -> BTreeMap<String, [f64; 2]> {
+        let k = self
+            .frames
+            .partition_point(|f| f.time_s < t)
+            .min(self.frames.len() - 1);
+        super::output::model_points_mm(&forward.model, &self.frames[k].positions)
+    }
+}

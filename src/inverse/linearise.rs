@@ -1,0 +1,257 @@
+//! Sensitivity of the formants to the muscle activations at a static equilibrium.
+//!
+//! At an equilibrium the nodal force vanishes, `f(q, a) = 0` (reduced coordinates `q`,
+//! activations `a`). Differentiating, `K dq/da = df/da` with `K = -df/dq` the static tangent
+//! the Newton solver factorises. So one sparse Cholesky of `K` and one back-substitution per
+//! muscle give the shape's sensitivity `dq/da_j` (implicit differentiation; no re-solve of
+//! the equilibrium). The formants' sensitivity then follows by central differences of the
+//! cheap area-function → formant map along `dq/da_j` (the OO activation also drives the lip
+//! tube directly, and that enters the same difference).
+//!
+//! [`formant_jacobian_by_resolve`] is the slow reference: central differences of the whole
+//! static solve. Tests compare the two.
+
+use crate::acoustics::area_function_of;
+use crate::codebook::{ModelForward, N_FORMANTS};
+use crate::model::assembly::{MatrixValues, SpdSolver};
+use crate::model::forces::MatrixCoefficients;
+use crate::model::V3;
+
+use super::InverseError;
+
+/// Step of the central differences along the shape sensitivity (activation units).
+pub const SHAPE_STEP: f64 = 0.02;
+
+/// Reusable buffers of [`Linearisation::compute`] for one model (one per thread).
+pub struct LinearisationWorkspace {
+    matrix: MatrixValues,
+    solver: SpdSolver,
+    force: Vec<V3>,
+    force_plus: Vec<V3>,
+    maxwell: Vec<f64>,
+    lengths: Vec<f64>,
+    reduced: Vec<f64>,
+    reduced_plus: Vec<f64>,
+}
+
+impl LinearisationWorkspace {
+    pub fn new(forward: &ModelForward) -> Self {
+        let model = &forward.model;
+        let sys = &model.system;
+        let n = model.body.rest.len();
+        let nf = model.body.fibres.len();
+        let nr = 3 * sys.dofs.n_reduced();
+        LinearisationWorkspace {
+            matrix: MatrixValues::zeros(&sys.pattern),
+            solver: SpdSolver::new(&sys.pattern),
+            force: vec![V3::zeros(); n],
+            force_plus: vec![V3::zeros(); n],
+            maxwell: vec![0.0; nf],
+            lengths: vec![0.0; nf],
+            reduced: vec![0.0; nr],
+            reduced_plus: vec![0.0; nr],
+        }
+    }
+}
+
+/// The first-order model of the formants around one equilibrium.
+#[derive(Debug, Clone)]
+pub struct Linearisation {
+    /// F1-F4 at the equilibrium (Hz).
+    pub formants: [f64; N_FORMANTS],
+    /// Muscles the columns refer to (indices into the MAP).
+    pub muscles: Vec<usize>,
+    /// dF_k / da_j (Hz per activation unit), one row per muscle of `muscles`.
+    pub d_formants: Vec<[f64; N_FORMANTS]>,
+    /// dx / da_j (cm per activation unit), full node field per muscle: predicts the next
+    /// equilibrium, a warm start for the static solver.
+    pub d_positions: Vec<Vec<V3>>,
+}
+
+fn formants_at(
+    forward: &ModelForward,
+    x: &[V3],
+    map: &[f64],
+) -> Result<[f64; N_FORMANTS], InverseError> {
+    let shape = forward.grid().area_function(&forward.model, x, map)?;
+    if shape.closure {
+        return Err(InverseError::Linearisation("the tract is closed".into()));
+    }
+    let af = area_function_of(&shape)?;
+    forward
+        .formants_of(&af)
+        .map(|(f, _)| f)
+        .ok_or_else(|| InverseError::Linearisation("fewer than four formants".into()))
+}
+
+impl Linearisation {
+    /// Linearise at equilibrium `x` of `map` for the muscles `muscles` (formant differences
+    /// over [`SHAPE_STEP`]).
+    pub fn compute(
+        forward: &ModelForward,
+        ws: &mut LinearisationWorkspace,
+        x: &[V3],
+        map: &[f64],
+        muscles: &[usize],
+    ) -> Result<Linearisation, InverseError> {
+        Self::compute_with_step(forward, ws, x, map, muscles, SHAPE_STEP)
+    }
+
+    /// [`Linearisation::compute`] with the formant differences taken over `step` activation
+    /// units along the shape sensitivity. The area-function map has small kinks (grid lines
+    /// crossing contours), so a step of a few hundredths gives the slope that matters for a
+    /// Gauss-Newton step better than an infinitesimal one.
+    pub fn compute_with_step(
+        forward: &ModelForward,
+        ws: &mut LinearisationWorkspace,
+        x: &[V3],
+        map: &[f64],
+        muscles: &[usize],
+        step: f64,
+    ) -> Result<Linearisation, InverseError> {
+        if !(step.is_finite() && step > 0.0 && step <= 0.5) {
+            return Err(InverseError::Settings(format!("difference step {step}")));
+        }
+        let model = &forward.model;
+        let body = &model.body;
+        let sys = &model.system;
+        let tau = forward.static_settings().regularisation_s;
+        let coeffs = MatrixCoefficients {
+            mass: 1.0 / (tau * tau),
+            damping: 0.0,
+            stiffness: 1.0,
+            exact_geometric: true,
+        };
+        sys.evaluate(
+            body,
+            x,
+            None,
+            map,
+            None,
+            &mut ws.maxwell,
+            &mut ws.lengths,
+            &mut ws.force,
+            Some((&mut ws.matrix, coeffs)),
+        );
+        if ws.solver.factorize(&ws.matrix).is_err() {
+            // Same fallback as the static solver: the clipped, semi-definite tangent.
+            let clipped = MatrixCoefficients {
+                exact_geometric: false,
+                ..coeffs
+            };
+            sys.evaluate(
+                body,
+                x,
+                None,
+                map,
+                None,
+                &mut ws.maxwell,
+                &mut ws.lengths,
+                &mut ws.force,
+                Some((&mut ws.matrix, clipped)),
+            );
+            ws.solver.factorize(&ws.matrix).map_err(|_| {
+                InverseError::Linearisation("the static tangent is not definite".into())
+            })?;
+        }
+        sys.dofs.project_forces(&ws.force, &mut ws.reduced);
+        let formants = formants_at(forward, x, map)?;
+        let mut d_formants = Vec::with_capacity(muscles.len());
+        let mut d_positions = Vec::with_capacity(muscles.len());
+        let mut perturbed = map.to_vec();
+        let mut x_plus = x.to_vec();
+        let mut x_minus = x.to_vec();
+        let mut dx = vec![V3::zeros(); x.len()];
+        for &j in muscles {
+            // The active force is linear in the activation, so a unit difference is exact.
+            perturbed.copy_from_slice(map);
+            perturbed[j] = map[j] + 1.0;
+            sys.evaluate(
+                body,
+                x,
+                None,
+                &perturbed,
+                None,
+                &mut ws.maxwell,
+                &mut ws.lengths,
+                &mut ws.force_plus,
+                None,
+            );
+            sys.dofs
+                .project_forces(&ws.force_plus, &mut ws.reduced_plus);
+            for (p, r) in ws.reduced_plus.iter_mut().zip(&ws.reduced) {
+                *p -= r;
+            }
+            ws.solver.solve_in_place(&mut ws.reduced_plus);
+            sys.dofs.expand(&ws.reduced_plus, &mut dx);
+            // Central difference of area function -> formants along the sensitivity. Near a
+            // bound the activation is clamped; the difference is one-sided there.
+            let hi = (map[j] + step).min(1.0);
+            let lo = (map[j] - step).max(0.0);
+            for (i, p) in x.iter().enumerate() {
+                x_plus[i] = p + dx[i] * (hi - map[j]);
+                x_minus[i] = p + dx[i] * (lo - map[j]);
+            }
+            perturbed[j] = hi;
+            let f_plus = formants_at(forward, &x_plus, &perturbed)?;
+            perturbed[j] = lo;
+            let f_minus = formants_at(forward, &x_minus, &perturbed)?;
+            let mut row = [0.0; N_FORMANTS];
+            for k in 0..N_FORMANTS {
+                row[k] = (f_plus[k] - f_minus[k]) / (hi - lo);
+            }
+            d_formants.push(row);
+            d_positions.push(dx.clone());
+        }
+        Ok(Linearisation {
+            formants,
+            muscles: muscles.to_vec(),
+            d_formants,
+            d_positions,
+        })
+    }
+
+    /// Predicted equilibrium after the activation change `delta` (one value per column).
+    pub fn predict_positions(&self, x: &[V3], delta: &[f64]) -> Vec<V3> {
+        let mut out = x.to_vec();
+        for (dx, &d) in self.d_positions.iter().zip(delta) {
+            if d != 0.0 {
+                for (o, v) in out.iter_mut().zip(dx) {
+                    *o += v * d;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Slow reference Jacobian: central differences of the full static solve + formants, step
+/// `h` (activation units). Returns one row per muscle of `muscles`.
+pub fn formant_jacobian_by_resolve(
+    forward: &ModelForward,
+    x: &[V3],
+    map: &[f64],
+    muscles: &[usize],
+    h: f64,
+) -> Result<Vec<[f64; N_FORMANTS]>, InverseError> {
+    let mut rows = Vec::new();
+    for &j in muscles {
+        let mut plus = map.to_vec();
+        let mut minus = map.to_vec();
+        plus[j] = (map[j] + h).min(1.0);
+        minus[j] = (map[j] - h).max(0.0);
+        let (ep, _) = forward.evaluate_from(&plus, Some(x));
+        let (em, _) = forward.evaluate_from(&minus, Some(x));
+        if !ep.flags.is_valid() || !em.flags.is_valid() {
+            return Err(InverseError::Linearisation(
+                "a perturbed equilibrium failed".into(),
+            ));
+        }
+        let mut row = [0.0; N_FORMANTS];
+        for k in 0..N_FORMANTS {
+            row[k] = (ep.formants[k] - em.formants[k]) / (plus[j] - minus[j]);
+        }
+        rows.push(row);
+    }
+    Ok(rows)
+}

@@ -1,0 +1,256 @@
+//! The inverse solver: from formant tracks of a recording to muscle activations, vocal-tract
+//! shapes and articulatory targets that reproduce them.
+//!
+//! # Pipeline
+//! 1. **Candidates** ([`candidates`]): every usable voiced frame (F1-F3 measured) queries the
+//!    codebook for its `k` nearest entries in the Bark formant space.
+//! 2. **Initial path** ([`candidates::best_path`]): dynamic programming over frames and
+//!    candidates; cost = relative formant misfit (F1-F4 weighted) + a price on the jump of
+//!    the articulatory points (T1-T4, MNI, mm) between consecutive frames.
+//! 3. **Refinement** ([`refine`]): along the path, each frame's activations are refined by
+//!    Gauss-Newton steps with the real model. The formant Jacobian comes from implicit
+//!    differentiation of the static equilibrium ([`linearise`]); each step is a bounded QP
+//!    (clarabel, [`qp`]) with continuity towards the previous frame and a small effort term;
+//!    the step is accepted only if the re-solved equilibrium lowers the objective. Voiced
+//!    runs are cut into blocks of fixed length that are refined in parallel (rayon); block
+//!    boundaries depend only on the frames, so the result does not depend on the thread
+//!    count.
+//! 4. **Unvoiced frames and pauses** take activations, points and areas interpolated
+//!    linearly between the nearest refined frames, and are marked `interpolated`.
+//! 5. **Targets and dynamics** ([`dynamic`]): control-point targets are read off the static
+//!    trajectory at its articulatory steady states, the dynamic model is driven through
+//!    them by the target controller, and the targets are corrected from the re-simulated
+//!    trajectory (analysis by synthesis). Every number of the output says whether it comes
+//!    from the static per-frame inversion or the dynamic re-simulation.
+//!
+//! # Units
+//! Hz and seconds for acoustics; activations dimensionless in [0, 1]; points in **mm** in the
+//! XRMB-like incisor frame (origin at the upper incisor tip, x anterior, y up) as in the
+//! codebook; areas cm², lengths cm.
+
+pub mod candidates;
+pub mod dynamic;
+pub mod groundtruth;
+pub mod linearise;
+pub mod output;
+pub mod qp;
+pub mod refine;
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use crate::analysis::Track;
+use crate::codebook::{default_sampling, Codebook, FormantIndex, FormantSpace, ModelForward};
+use crate::model::Speaker;
+
+pub use output::{Inversion, InversionFrame, InversionSummary, Source, TargetOut};
+
+/// Errors of the inverse layer (bad settings or a codebook that does not fit the model).
+#[derive(Debug, thiserror::Error)]
+pub enum InverseError {
+    #[error("invalid inversion settings: {0}")]
+    Settings(String),
+    #[error("the codebook does not fit the model: {0}")]
+    CodebookMismatch(String),
+    #[error("linearisation failed: {0}")]
+    Linearisation(String),
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelError),
+    #[error(transparent)]
+    Acoustics(#[from] crate::acoustics::AcousticsError),
+    #[error(transparent)]
+    Codebook(#[from] crate::codebook::CodebookError),
+    #[error(transparent)]
+    Control(#[from] crate::control::ControlError),
+}
+
+/// Settings of the inversion, with the defaults used by `vtinv invert`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct InversionSettings {
+    /// Codebook candidates per frame.
+    pub candidates: usize,
+    /// Weights of the relative F1-F4 misfits.
+    pub formant_weights: [f64; 4],
+    /// Price of the articulatory jump between consecutive frames in the initial path, per
+    /// mm² of mean squared displacement of T1-T4 and MNI.
+    pub jump_weight_per_mm2: f64,
+    /// Gauss-Newton steps per frame at most.
+    pub gauss_newton_steps: usize,
+    /// Trust region of one step (activation units per muscle).
+    pub trust_radius: f64,
+    /// Continuity weight towards the previous frame's activations.
+    pub lambda_previous: f64,
+    /// Effort weight (pulls activations to 0).
+    pub lambda_effort: f64,
+    /// Stop refining a frame when the formant objective is below this (dimensionless; 1e-4
+    /// is a 1 % misfit on F1).
+    pub objective_tolerance: f64,
+    /// A step that leaves more than this fraction of the objective ends the frame's
+    /// refinement (the model is at its limit there).
+    pub stall_ratio: f64,
+    /// Frames per refinement block (the unit of parallel work).
+    pub block_frames: usize,
+    /// Analysis-by-synthesis iterations of the dynamic re-simulation (0: static only).
+    pub dynamic_iterations: usize,
+}
+
+impl Default for InversionSettings {
+    fn default() -> Self {
+        InversionSettings {
+            candidates: 24,
+            formant_weights: [1.0, 1.0, 0.5, 0.25],
+            jump_weight_per_mm2: 2e-4,
+            gauss_newton_steps: 3,
+            trust_radius: 0.25,
+            lambda_previous: 2e-3,
+            lambda_effort: 1e-5,
+            objective_tolerance: 2.5e-5,
+            stall_ratio: 0.8,
+            block_frames: 20,
+            dynamic_iterations: 1,
+        }
+    }
+}
+
+impl InversionSettings {
+    pub fn validate(&self) -> Result<(), InverseError> {
+        let bad = |m: &str| Err(InverseError::Settings(m.to_string()));
+        if !(1..=1000).contains(&self.candidates) {
+            return bad("candidates must be 1-1000");
+        }
+        if self
+            .formant_weights
+            .iter()
+            .any(|w| !(w.is_finite() && *w >= 0.0))
+            || self.formant_weights[..3].iter().all(|w| *w == 0.0)
+        {
+            return bad("formant weights must be finite, >= 0, and F1-F3 not all 0");
+        }
+        for (v, name) in [
+            (self.jump_weight_per_mm2, "jump weight"),
+            (self.lambda_previous, "continuity weight"),
+            (self.lambda_effort, "effort weight"),
+            (self.objective_tolerance, "objective tolerance"),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(InverseError::Settings(format!(
+                    "{name} must be finite and >= 0"
+                )));
+            }
+        }
+        if !(self.trust_radius.is_finite() && self.trust_radius > 0.0 && self.trust_radius <= 1.0) {
+            return bad("trust radius must be in (0, 1]");
+        }
+        if self.gauss_newton_steps > 50 {
+            return bad("at most 50 Gauss-Newton steps");
+        }
+        if !(self.stall_ratio.is_finite() && self.stall_ratio > 0.0 && self.stall_ratio <= 1.0) {
+            return bad("stall ratio must be in (0, 1]");
+        }
+        if self.block_frames == 0 {
+            return bad("block frames must be >= 1");
+        }
+        if self.dynamic_iterations > 20 {
+            return bad("at most 20 dynamic iterations");
+        }
+        Ok(())
+    }
+}
+
+/// The model, the codebook and what the refinement may move.
+pub struct Problem<'a> {
+    pub forward: &'a ModelForward,
+    pub codebook: &'a Codebook,
+    pub index: FormantIndex,
+    /// Muscles the refinement moves (range wider than a point).
+    pub free: Vec<usize>,
+    /// Bounds of every muscle (MAP order).
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+    /// Antagonist pairs (MAP indices): never both active.
+    pub antagonists: Vec<(usize, usize)>,
+    pub muscle_names: Vec<String>,
+    /// Codebook point indices of T1-T4 and MNI (for the jump price).
+    pub jump_points: Vec<usize>,
+}
+
+impl<'a> Problem<'a> {
+    /// Check that the codebook fits the model and set up bounds from the default sampling.
+    pub fn new(
+        forward: &'a ModelForward,
+        speaker: &Speaker,
+        codebook: &'a Codebook,
+    ) -> Result<Self, InverseError> {
+        use crate::codebook::ForwardModel;
+        let layout = forward.layout();
+        if codebook.header.fingerprint != forward.fingerprint() {
+            return Err(InverseError::CodebookMismatch(format!(
+                "codebook fingerprint {:016x}, model {:016x}: it was built for another speaker \
+                 or model revision; rebuild it (`vtinv codebook build`)",
+                codebook.header.fingerprint,
+                forward.fingerprint()
+            )));
+        }
+        if codebook.layout() != &layout {
+            return Err(InverseError::CodebookMismatch(
+                "muscles, points or sections differ from the model's".into(),
+            ));
+        }
+        let spec = default_sampling(&layout, speaker)?;
+        let lower: Vec<f64> = spec.ranges.iter().map(|r| r[0]).collect();
+        let upper: Vec<f64> = spec.ranges.iter().map(|r| r[1]).collect();
+        let free = (0..lower.len()).filter(|&i| upper[i] > lower[i]).collect();
+        let jump_points = ["T1", "T2", "T3", "T4", "MNI"]
+            .iter()
+            .filter_map(|n| layout.point_index(n))
+            .collect();
+        let index = FormantIndex::new(codebook, FormantSpace::default())?;
+        if index.is_empty() {
+            return Err(InverseError::CodebookMismatch(
+                "the codebook has no valid entries".into(),
+            ));
+        }
+        Ok(Problem {
+            forward,
+            codebook,
+            index,
+            free,
+            lower,
+            upper,
+            antagonists: spec.antagonists.clone(),
+            muscle_names: layout.muscle_names.clone(),
+            jump_points,
+        })
+    }
+
+    /// Named activations of a MAP.
+    pub fn named(&self, map: &[f64]) -> BTreeMap<String, f64> {
+        self.muscle_names
+            .iter()
+            .cloned()
+            .zip(map.iter().copied())
+            .collect()
+    }
+}
+
+/// Progress callback: called with (stage, done, total).
+pub type Progress<'a> = &'a (dyn Fn(&str, usize, usize) + Sync);
+
+/// Run the whole inversion on formant tracks.
+pub fn invert(
+    problem: &Problem<'_>,
+    track: &Track,
+    settings: &InversionSettings,
+    progress: Progress<'_>,
+) -> Result<Inversion, InverseError> {
+    settings.validate()?;
+    let cands = candidates::frame_candidates(problem, track, settings);
+    let path = candidates::best_path(problem, track, &cands, settings);
+    let refined = refine::refine_path(problem, track, &path, settings, progress)?;
+    let mut inversion = output::assemble(problem, track, &refined, settings);
+    if settings.dynamic_iterations > 0 && inversion.summary.refined_frames > 0 {
+        dynamic::resimulate(problem, track, &refined, &mut inversion, settings, progress)?;
+    }
+    Ok(inversion)
+}

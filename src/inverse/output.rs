@@ -1,0 +1,314 @@
+//! The result of an inversion: per-frame activations, shapes and formants, and the targets;
+//! serialised as the `invert --out` JSON.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use super::candidates::usable;
+use super::refine::RefinedFrame;
+use super::{InversionSettings, Problem};
+use crate::analysis::Track;
+use crate::codebook::N_FORMANTS;
+
+/// Where a frame's articulatory numbers come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    /// Refined static equilibrium of this frame (its model formants are computed).
+    Static,
+    /// Interpolated between the nearest refined frames (unvoiced, pause, or unusable).
+    Interpolated,
+    /// Nothing to interpolate from (no voiced frame in the recording).
+    None,
+}
+
+/// Area function: section lengths and areas, glottis first.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AreaOut {
+    pub length_cm: Vec<f64>,
+    pub area_cm2: Vec<f64>,
+}
+
+/// The dynamic re-simulation at a frame time.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DynamicFrame {
+    pub formants_model_hz: Option<[f64; N_FORMANTS]>,
+    pub points_mm: BTreeMap<String, [f64; 2]>,
+}
+
+/// One frame of the result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct InversionFrame {
+    pub time_s: f64,
+    pub voiced: bool,
+    pub source: Source,
+    pub f0_hz: Option<f64>,
+    pub formants_measured_hz: [Option<f64>; N_FORMANTS],
+    /// Formants of the static equilibrium (only for `source = static`).
+    pub formants_model_hz: Option<[f64; N_FORMANTS]>,
+    pub activations: Option<BTreeMap<String, f64>>,
+    pub area_function: Option<AreaOut>,
+    /// T1-T4, MNI, MNM, UL, LL (mm, incisor frame).
+    pub points_mm: Option<BTreeMap<String, [f64; 2]>>,
+    /// Largest mesh volume error of the static shape (fraction; static frames only).
+    pub max_volume_error: Option<f64>,
+    /// Gauss-Newton steps accepted (static frames only).
+    pub refinement_steps: Option<usize>,
+    /// Dynamic re-simulation at this time (when run).
+    pub dynamic: Option<DynamicFrame>,
+}
+
+/// A control-point target of the dynamic re-simulation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TargetOut {
+    pub time_s: f64,
+    pub control_point: String,
+    pub x_mm: f64,
+    pub y_mm: f64,
+}
+
+/// Summary figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct InversionSummary {
+    pub frames: usize,
+    pub voiced_frames: usize,
+    pub refined_frames: usize,
+    /// Mean |model - measured| / measured of F1-F4 over refined frames (%), static result.
+    pub mean_formant_error_pct: [Option<f64>; N_FORMANTS],
+    /// Same for the dynamic re-simulation over the same frames (when run).
+    pub dynamic_mean_formant_error_pct: Option<[Option<f64>; N_FORMANTS]>,
+    pub elapsed_s: f64,
+    pub note: Option<String>,
+}
+
+/// The whole result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Inversion {
+    pub version: String,
+    pub codebook: String,
+    pub codebook_fingerprint: String,
+    pub units: String,
+    pub settings: InversionSettings,
+    pub summary: InversionSummary,
+    pub frames: Vec<InversionFrame>,
+    pub targets: Vec<TargetOut>,
+    /// Node positions of the static frames (for pictures; not serialised).
+    #[serde(skip)]
+    pub static_positions: Vec<Option<Vec<crate::model::V3>>>,
+}
+
+/// Codebook point names of the model's named points (T1-T4, MNI, MNM).
+pub const MODEL_POINT_NAMES: [(&str, &str); 6] = [
+    ("T1", "tongue_tip"),
+    ("T2", "tongue_blade"),
+    ("T3", "tongue_dorsum"),
+    ("T4", "tongue_back"),
+    ("MNI", "jaw_incisor"),
+    ("MNM", "jaw_molar"),
+];
+
+/// The model's tongue and jaw points of configuration `x` under their codebook names (mm,
+/// incisor frame).
+pub fn model_points_mm(
+    model: &crate::model::Model,
+    x: &[crate::model::V3],
+) -> BTreeMap<String, [f64; 2]> {
+    let named = model.named_points(x);
+    MODEL_POINT_NAMES
+        .iter()
+        .filter_map(|(cb, m)| named.get(*m).map(|p| (cb.to_string(), [10.0 * p[0], 10.0 * p[1]])))
+        .collect()
+}
+
+/// Points written to the result (codebook names).
+pub const OUTPUT_POINTS: [&str; 8] = ["T1", "T2", "T3", "T4", "MNI", "MNM", "UL", "LL"];
+
+/// Mean relative error (%) of F1-F4 over pairs (model, measured).
+pub fn mean_errors_pct<'a>(
+    pairs: impl Iterator<Item = (&'a [f64; N_FORMANTS], &'a [Option<f64>; N_FORMANTS])>,
+) -> [Option<f64>; N_FORMANTS] {
+    let mut sum = [0.0; N_FORMANTS];
+    let mut n = [0usize; N_FORMANTS];
+    for (m, meas) in pairs {
+        for k in 0..N_FORMANTS {
+            if let Some(v) = meas[k] {
+                sum[k] += 100.0 * (m[k] - v).abs() / v;
+                n[k] += 1;
+            }
+        }
+    }
+    let mut out = [None; N_FORMANTS];
+    for k in 0..N_FORMANTS {
+        if n[k] > 0 {
+            out[k] = Some(sum[k] / n[k] as f64);
+        }
+    }
+    out
+}
+
+fn lerp(a: &[f64], b: &[f64], w: f64) -> Vec<f64> {
+    a.iter().zip(b).map(|(x, y)| x + (y - x) * w).collect()
+}
+
+/// Build the result from the refined frames (static inversion only; targets empty).
+pub fn assemble(
+    problem: &Problem<'_>,
+    track: &Track,
+    refined: &[Option<RefinedFrame>],
+    settings: &InversionSettings,
+) -> Inversion {
+    let layout = problem.codebook.layout();
+    let point_idx: Vec<(String, usize)> = OUTPUT_POINTS
+        .iter()
+        .filter_map(|n| layout.point_index(n).map(|i| (n.to_string(), i)))
+        .collect();
+    let model = &problem.forward.model;
+    // Flat per-frame vectors of what interpolates: MAP, points, areas (+ length).
+    struct Flat {
+        map: Vec<f64>,
+        points: Vec<f64>,
+        areas: Vec<f64>,
+        length: f64,
+    }
+    let flat: Vec<Option<Flat>> = refined
+        .iter()
+        .map(|r| {
+            r.as_ref().map(|r| Flat {
+                map: r.map.clone(),
+                points: point_idx
+                    .iter()
+                    .flat_map(|(_, i)| r.data.points_mm[*i])
+                    .collect(),
+                areas: r.data.areas.clone(),
+                length: r.data.length_cm,
+            })
+        })
+        .collect();
+    let known: Vec<usize> = (0..flat.len()).filter(|&i| flat[i].is_some()).collect();
+    let mut frames = Vec::with_capacity(track.frames.len());
+    for (t, f) in track.frames.iter().enumerate() {
+        let base = InversionFrame {
+            time_s: f.time_s,
+            voiced: f.voiced,
+            source: Source::None,
+            f0_hz: f.f0_hz,
+            formants_measured_hz: f.formants_hz,
+            formants_model_hz: None,
+            activations: None,
+            area_function: None,
+            points_mm: None,
+            max_volume_error: None,
+            refinement_steps: None,
+            dynamic: None,
+        };
+        let make = |fl: &Flat| {
+            let n = fl.areas.len().max(1);
+            let points: BTreeMap<String, [f64; 2]> = point_idx
+                .iter()
+                .enumerate()
+                .map(|(k, (name, _))| (name.clone(), [fl.points[2 * k], fl.points[2 * k + 1]]))
+                .collect();
+            (
+                problem.named(&fl.map),
+                AreaOut {
+                    length_cm: vec![fl.length / n as f64; fl.areas.len()],
+                    area_cm2: fl.areas.clone(),
+                },
+                points,
+            )
+        };
+        let frame = if let (Some(fl), Some(r)) = (&flat[t], &refined[t]) {
+            let (acts, area, points) = make(fl);
+            let vol = model
+                .volume_errors(&r.positions)
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v.abs()));
+            InversionFrame {
+                source: Source::Static,
+                formants_model_hz: Some(r.data.formants),
+                activations: Some(acts),
+                area_function: Some(area),
+                points_mm: Some(points),
+                max_volume_error: Some(vol),
+                refinement_steps: Some(r.steps),
+                ..base
+            }
+        } else if known.is_empty() {
+            base
+        } else {
+            // Nearest refined frames on each side (hold at the ends).
+            let after = known.partition_point(|&k| k < t);
+            let (a, b) = match (after.checked_sub(1), known.get(after)) {
+                (Some(i), Some(&j)) => (known[i], j),
+                (Some(i), None) => (known[i], known[i]),
+                (None, Some(&j)) => (j, j),
+                (None, None) => unreachable!("known is not empty"),
+            };
+            let (fa, fb) = (flat[a].as_ref().unwrap(), flat[b].as_ref().unwrap());
+            let w = if a == b {
+                0.0
+            } else {
+                (t - a) as f64 / (b - a) as f64
+            };
+            let fl = Flat {
+                map: lerp(&fa.map, &fb.map, w),
+                points: lerp(&fa.points, &fb.points, w),
+                areas: lerp(&fa.areas, &fb.areas, w),
+                length: fa.length + (fb.length - fa.length) * w,
+            };
+            let (acts, area, points) = make(&fl);
+            InversionFrame {
+                source: Source::Interpolated,
+                activations: Some(acts),
+                area_function: Some(area),
+                points_mm: Some(points),
+                ..base
+            }
+        };
+        frames.push(frame);
+    }
+    let voiced = track.frames.iter().filter(|f| f.voiced).count();
+    let refined_frames = refined.iter().filter(|r| r.is_some()).count();
+    let errors = mean_errors_pct(
+        refined
+            .iter()
+            .zip(&track.frames)
+            .filter_map(|(r, f)| r.as_ref().map(|r| (&r.data.formants, &f.formants_hz))),
+    );
+    let usable_frames = track.frames.iter().filter(|f| usable(f)).count();
+    let note = if voiced == 0 {
+        Some("no voiced frames: nothing to invert (the recording is silent or unvoiced)".into())
+    } else if refined_frames < usable_frames {
+        Some(format!(
+            "{} usable voiced frames could not be refined and are interpolated",
+            usable_frames - refined_frames
+        ))
+    } else {
+        None
+    };
+    Inversion {
+        version: crate::VERSION.to_string(),
+        codebook: String::new(),
+        codebook_fingerprint: format!("{:016x}", problem.codebook.header.fingerprint),
+        units: "time s, formants Hz, points mm (incisor frame: x anterior, y up), areas cm2, \
+                lengths cm, activations 0-1"
+            .into(),
+        settings: settings.clone(),
+        summary: InversionSummary {
+            frames: track.frames.len(),
+            voiced_frames: voiced,
+            refined_frames,
+            mean_formant_error_pct: errors,
+            dynamic_mean_formant_error_pct: None,
+            elapsed_s: 0.0,
+            note,
+        },
+        frames,
+        targets: Vec::new(),
+        static_positions: refined
+            .iter()
+            .map(|r| r.as_ref().map(|r| r.positions.clone()))
+            .collect(),
+    }
+}

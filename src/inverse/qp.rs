@@ -1,0 +1,244 @@
+//! One Gauss-Newton step of the activation refinement as a bounded quadratic programme,
+//! solved by clarabel.
+//!
+//! Variables: the activation change `d` of the free muscles. Objective (dimensionless):
+//!
+//! ```text
+//!   sum_k w_k ((F_k + J_k d - M_k) / M_k)^2            formant misfit, relative, linearised
+//! + lambda_prev * |a + d - a_prev|^2                     continuity with the previous frame
+//! + lambda_effort * |a + d|^2                            small effort
+//! ```
+//!
+//! subject to `lo <= a + d <= hi` (the muscles' ranges; an antagonist locked out has
+//! `hi = 0`) and the trust region `|d_j| <= radius`. Both are boxes, written for clarabel as
+//! the linear inequalities `d <= u`, `-d <= -l` on the non-negative cone.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+};
+
+use super::InverseError;
+use crate::codebook::N_FORMANTS;
+
+/// A linearised misfit at one iterate.
+#[derive(Debug, Clone)]
+pub struct StepProblem<'a> {
+    /// Current activations of the free muscles.
+    pub current: &'a [f64],
+    /// Previous frame's activations of the free muscles (`None` at a segment start).
+    pub previous: Option<&'a [f64]>,
+    /// Lower/upper bounds of the free muscles.
+    pub lower: &'a [f64],
+    pub upper: &'a [f64],
+    /// Model formants at the iterate and measured ones (Hz); measured `None` is skipped.
+    pub model_hz: [f64; N_FORMANTS],
+    pub measured_hz: [Option<f64>; N_FORMANTS],
+    /// dF_k/da_j, one row per free muscle.
+    pub jacobian: &'a [[f64; N_FORMANTS]],
+    pub weights: [f64; N_FORMANTS],
+    pub lambda_previous: f64,
+    pub lambda_effort: f64,
+    pub radius: f64,
+}
+
+/// How the QP ended (clarabel's status, folded).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpStatus {
+    Solved,
+    AlmostSolved,
+    MaxIterations,
+    NumericalError,
+}
+
+/// The step and the objective's predicted value.
+#[derive(Debug, Clone)]
+pub struct QpStep {
+    pub status: QpStatus,
+    pub delta: Vec<f64>,
+    /// Linearised objective at `d` (same units as [`objective`]).
+    pub predicted: f64,
+}
+
+/// Value of the (nonlinear) objective for given model formants and activations.
+pub fn objective(p: &StepProblem<'_>, model_hz: &[f64; N_FORMANTS], a: &[f64]) -> f64 {
+    let mut v = 0.0;
+    for k in 0..N_FORMANTS {
+        if let Some(m) = p.measured_hz[k] {
+            let r = (model_hz[k] - m) / m;
+            v += p.weights[k] * r * r;
+        }
+    }
+    if let Some(prev) = p.previous {
+        v += p.lambda_previous
+            * a.iter()
+                .zip(prev)
+                .map(|(x, y)| (x - y).powi(2))
+                .sum::<f64>();
+    }
+    v + p.lambda_effort * a.iter().map(|x| x * x).sum::<f64>()
+}
+
+/// Solve the step QP.
+pub fn solve_step(p: &StepProblem<'_>) -> Result<QpStep, InverseError> {
+    let n = p.current.len();
+    if p.jacobian.len() != n || p.lower.len() != n || p.upper.len() != n {
+        return Err(InverseError::Settings("QP dimensions disagree".into()));
+    }
+    // Dense normal equations: P = 2 (J~' W J~ + (lp + le) I), q = 2 (J~' W r + ...).
+    let mut pm = vec![vec![0.0; n]; n];
+    let mut q = vec![0.0; n];
+    for k in 0..N_FORMANTS {
+        let Some(m) = p.measured_hz[k] else { continue };
+        let w = p.weights[k];
+        let r = (p.model_hz[k] - m) / m;
+        for i in 0..n {
+            let ji = p.jacobian[i][k] / m;
+            q[i] += 2.0 * w * ji * r;
+            for j in i..n {
+                pm[i][j] += 2.0 * w * ji * p.jacobian[j][k] / m;
+            }
+        }
+    }
+    let lp = if p.previous.is_some() {
+        p.lambda_previous
+    } else {
+        0.0
+    };
+    for i in 0..n {
+        pm[i][i] += 2.0 * (lp + p.lambda_effort);
+        if let Some(prev) = p.previous {
+            q[i] += 2.0 * lp * (p.current[i] - prev[i]);
+        }
+        q[i] += 2.0 * p.lambda_effort * p.current[i];
+    }
+    // Upper triangle in CSC.
+    let mut colptr = vec![0usize];
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    for j in 0..n {
+        for (i, row) in pm.iter().enumerate().take(j + 1) {
+            if row[j] != 0.0 {
+                rowval.push(i);
+                nzval.push(row[j]);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    let pcsc = CscMatrix::new(n, n, colptr, rowval, nzval);
+    // Box as 2n inequalities: d_j <= u_j and -d_j <= -l_j.
+    let mut b = Vec::with_capacity(2 * n);
+    let mut l = vec![0.0; n];
+    let mut u = vec![0.0; n];
+    for j in 0..n {
+        l[j] = (p.lower[j] - p.current[j]).max(-p.radius).min(0.0);
+        u[j] = (p.upper[j] - p.current[j]).min(p.radius).max(0.0);
+    }
+    b.extend_from_slice(&u);
+    b.extend(l.iter().map(|v| -v));
+    let mut colptr = vec![0usize];
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    for j in 0..n {
+        rowval.push(j);
+        nzval.push(1.0);
+        rowval.push(n + j);
+        nzval.push(-1.0);
+        colptr.push(rowval.len());
+    }
+    let acsc = CscMatrix::new(2 * n, n, colptr, rowval, nzval);
+    let cones = [NonnegativeConeT(2 * n)];
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(100)
+        .build()
+        .map_err(|e| InverseError::Settings(format!("clarabel settings: {e:?}")))?;
+    let mut solver = DefaultSolver::new(&pcsc, &q, &acsc, &b, &cones, settings)
+        .map_err(|e| InverseError::Settings(format!("clarabel problem: {e:?}")))?;
+    solver.solve();
+    let status = match solver.solution.status {
+        SolverStatus::Solved => QpStatus::Solved,
+        SolverStatus::AlmostSolved => QpStatus::AlmostSolved,
+        SolverStatus::MaxIterations | SolverStatus::MaxTime => QpStatus::MaxIterations,
+        _ => QpStatus::NumericalError,
+    };
+    // Clamp into the box: an interior-point solution sits a hair inside or outside it.
+    let delta: Vec<f64> = solver
+        .solution
+        .x
+        .iter()
+        .enumerate()
+        .map(|(j, &d)| {
+            if d.is_finite() {
+                d.clamp(l[j], u[j])
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let mut lin = p.model_hz;
+    for (row, &d) in p.jacobian.iter().zip(&delta) {
+        for k in 0..N_FORMANTS {
+            lin[k] += row[k] * d;
+        }
+    }
+    let a: Vec<f64> = p.current.iter().zip(&delta).map(|(x, d)| x + d).collect();
+    let predicted = objective(p, &lin, &a);
+    Ok(QpStep {
+        status,
+        delta,
+        predicted,
+    })
+}
+
+/// Reference solver for tests: projected gradient descent on the same box QP (slow, simple).
+pub fn solve_step_reference(p: &StepProblem<'_>, iterations: usize) -> Vec<f64> {
+    let n = p.current.len();
+    let mut l = vec![0.0; n];
+    let mut u = vec![0.0; n];
+    for j in 0..n {
+        l[j] = (p.lower[j] - p.current[j]).max(-p.radius).min(0.0);
+        u[j] = (p.upper[j] - p.current[j]).min(p.radius).max(0.0);
+    }
+    let f = |d: &[f64]| {
+        let mut lin = p.model_hz;
+        for (row, &x) in p.jacobian.iter().zip(d) {
+            for k in 0..N_FORMANTS {
+                lin[k] += row[k] * x;
+            }
+        }
+        let a: Vec<f64> = p.current.iter().zip(d).map(|(x, y)| x + y).collect();
+        objective(p, &lin, &a)
+    };
+    let mut d = vec![0.0; n];
+    let mut step = 1e-3;
+    let mut fd = f(&d);
+    for _ in 0..iterations {
+        // Numerical gradient (quadratic: central differences are exact up to round-off).
+        let mut g = vec![0.0; n];
+        for j in 0..n {
+            let mut dp = d.clone();
+            let mut dm = d.clone();
+            dp[j] += 1e-6;
+            dm[j] -= 1e-6;
+            g[j] = (f(&dp) - f(&dm)) / 2e-6;
+        }
+        loop {
+            let trial: Vec<f64> = (0..n)
+                .map(|j| (d[j] - step * g[j]).clamp(l[j], u[j]))
+                .collect();
+            let ft = f(&trial);
+            if ft <= fd {
+                d = trial;
+                fd = ft;
+                step *= 1.5;
+                break;
+            }
+            step *= 0.5;
+            if step < 1e-14 {
+                return d;
+            }
+        }
+    }
+    d
+}

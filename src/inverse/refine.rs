@@ -1,0 +1,300 @@
+//! Gauss-Newton refinement of the activations along the initial path, with the real model.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rayon::prelude::*;
+
+use super::candidates::{formant_cost, usable};
+use super::linearise::{Linearisation, LinearisationWorkspace};
+use super::qp::{objective, solve_step, QpStatus, StepProblem};
+use super::{InverseError, InversionSettings, Problem, Progress};
+use crate::analysis::Track;
+use crate::codebook::{EntryData, N_FORMANTS};
+use crate::model::V3;
+
+/// One refined frame: the MAP, its static equilibrium and what it produces.
+#[derive(Debug, Clone)]
+pub struct RefinedFrame {
+    pub frame: usize,
+    pub map: Vec<f64>,
+    pub positions: Vec<V3>,
+    pub data: EntryData,
+    /// Formant part of the objective at the end (weighted squared relative misfit).
+    pub formant_cost: f64,
+    /// Codebook entry of the initial path at this frame.
+    pub entry: usize,
+    /// Accepted Gauss-Newton steps.
+    pub steps: usize,
+    /// Worst QP status met (Solved unless something went wrong).
+    pub qp_status: QpStatus,
+}
+
+/// Blocks of consecutive usable frames, at most `block_frames` long.
+pub fn blocks(track: &Track, path: &[Option<usize>], block_frames: usize) -> Vec<Vec<usize>> {
+    let mut out: Vec<Vec<usize>> = Vec::new();
+    let mut cur: Vec<usize> = Vec::new();
+    for (t, f) in track.frames.iter().enumerate() {
+        if usable(f) && path[t].is_some() {
+            cur.push(t);
+            if cur.len() == block_frames {
+                out.push(std::mem::take(&mut cur));
+            }
+        } else if !cur.is_empty() {
+            out.push(std::mem::take(&mut cur));
+        }
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
+}
+
+/// Refine every frame of the path. Returns one entry per frame (`None` where nothing was
+/// refined: unusable frames, or a frame whose start could not be solved).
+pub fn refine_path(
+    problem: &Problem<'_>,
+    track: &Track,
+    path: &[Option<usize>],
+    settings: &InversionSettings,
+    progress: Progress<'_>,
+) -> Result<Vec<Option<RefinedFrame>>, InverseError> {
+    let blocks = blocks(track, path, settings.block_frames);
+    let total: usize = blocks.iter().map(|b| b.len()).sum();
+    let done = AtomicUsize::new(0);
+    let results: Vec<Vec<RefinedFrame>> = blocks
+        .par_iter()
+        .map(|b| {
+            let r = refine_block(problem, track, path, b, settings);
+            let d = done.fetch_add(b.len(), Ordering::Relaxed) + b.len();
+            progress("refine", d, total);
+            r
+        })
+        .collect::<Result<_, _>>()?;
+    let mut out = vec![None; track.frames.len()];
+    for r in results.into_iter().flatten() {
+        let t = r.frame;
+        out[t] = Some(r);
+    }
+    Ok(out)
+}
+
+fn worse(a: QpStatus, b: QpStatus) -> QpStatus {
+    let rank = |s: QpStatus| match s {
+        QpStatus::Solved => 0,
+        QpStatus::AlmostSolved => 1,
+        QpStatus::MaxIterations => 2,
+        QpStatus::NumericalError => 3,
+    };
+    if rank(b) > rank(a) {
+        b
+    } else {
+        a
+    }
+}
+
+fn refine_block(
+    problem: &Problem<'_>,
+    track: &Track,
+    path: &[Option<usize>],
+    frames: &[usize],
+    settings: &InversionSettings,
+) -> Result<Vec<RefinedFrame>, InverseError> {
+    let forward = problem.forward;
+    let mut ws = LinearisationWorkspace::new(forward);
+    let mut out: Vec<RefinedFrame> = Vec::with_capacity(frames.len());
+    let mut carried: Option<Linearisation> = None;
+    let free = &problem.free;
+    let pick = |map: &[f64]| -> Vec<f64> { free.iter().map(|&i| map[i]).collect() };
+    for &t in frames {
+        let measured = track.frames[t].formants_hz;
+        let entry = path[t].expect("blocks hold path frames");
+        let cb_map = problem.codebook.entry(entry).map_f64();
+        let prev = out.last();
+        // Start: the previous refined frame (continuity, exact warm start) or, at a block
+        // start, the path's codebook entry solved from rest (as the codebook was built).
+        let mut state = match prev {
+            Some(p) => Some((p.map.clone(), p.positions.clone(), p.data.clone())),
+            None => {
+                let (d, x) = forward.evaluate_from(&cb_map, None);
+                x.filter(|_| d.flags.is_valid())
+                    .map(|x| (cb_map.clone(), x, d))
+            }
+        };
+        // Re-seed from the path's entry when it fits the frame much better than carrying on.
+        if let (Some(p), Some((_, x, d))) = (prev, state.as_ref()) {
+            let carry = formant_cost(&d.formants, &measured, &settings.formant_weights);
+            let mut cbf = [0.0; N_FORMANTS];
+            let e = problem.codebook.entry(entry);
+            for (o, v) in cbf.iter_mut().zip(e.formants) {
+                *o = *v as f64;
+            }
+            let seed = formant_cost(&cbf, &measured, &settings.formant_weights);
+            if seed < 0.25 * carry && carry > settings.objective_tolerance {
+                let (d2, x2) = forward.evaluate_from(&cb_map, Some(x));
+                if let Some(x2) = x2.filter(|_| d2.flags.is_valid()) {
+                    let c2 = formant_cost(&d2.formants, &measured, &settings.formant_weights);
+                    if c2 < carry {
+                        state = Some((cb_map.clone(), x2, d2));
+                    }
+                }
+            }
+            let _ = p;
+        }
+        let Some((mut map, mut x, mut data)) = state else {
+            continue;
+        };
+        let prev_free = prev.map(|p| pick(&p.map));
+        let mut radius = settings.trust_radius;
+        let mut steps = 0;
+        let mut qp_worst = QpStatus::Solved;
+        let mut lower: Vec<f64> = free.iter().map(|&i| problem.lower[i]).collect();
+        let mut upper: Vec<f64> = free.iter().map(|&i| problem.upper[i]).collect();
+        // The previous frame's linearisation serves the first step of this one (consecutive
+        // frames are close); a rejected step with it is retried with a fresh one.
+        let mut lin: Option<Linearisation> = carried.take();
+        let mut fresh = false;
+        let mut step_no = 0;
+        while step_no < settings.gauss_newton_steps {
+            let cur = pick(&map);
+            if formant_cost(&data.formants, &measured, &settings.formant_weights)
+                < settings.objective_tolerance
+            {
+                break;
+            }
+            if lin.is_none() || (!fresh && step_no > 0) {
+                lin = match Linearisation::compute(forward, &mut ws, &x, &map, free) {
+                    Ok(l) => Some(l),
+                    Err(InverseError::Linearisation(_)) => break,
+                    Err(e) => return Err(e),
+                };
+                fresh = true;
+            }
+            let l = lin.as_ref().expect("set above");
+            lock_antagonists(
+                problem,
+                &map,
+                l,
+                &data.formants,
+                &measured,
+                settings,
+                &mut lower,
+                &mut upper,
+            );
+            let base = StepProblem {
+                current: &cur,
+                previous: prev_free.as_deref(),
+                lower: &lower,
+                upper: &upper,
+                model_hz: data.formants,
+                measured_hz: measured,
+                jacobian: &l.d_formants,
+                weights: settings.formant_weights,
+                lambda_previous: settings.lambda_previous,
+                lambda_effort: settings.lambda_effort,
+                radius,
+            };
+            let obj = objective(&base, &data.formants, &cur);
+            let mut accepted = None;
+            for _attempt in 0..2 {
+                let p = StepProblem {
+                    radius,
+                    ..base.clone()
+                };
+                let step = solve_step(&p)?;
+                qp_worst = worse(qp_worst, step.status);
+                if step.delta.iter().all(|d| d.abs() < 1e-4) {
+                    break;
+                }
+                let mut trial = map.clone();
+                for (k, &i) in free.iter().enumerate() {
+                    trial[i] = (map[i] + step.delta[k]).clamp(problem.lower[i], problem.upper[i]);
+                }
+                let guess = l.predict_positions(&x, &step.delta);
+                let (d2, x2) = forward.evaluate_from(&trial, Some(&guess));
+                if let Some(x2) = x2.filter(|_| d2.flags.is_valid()) {
+                    let obj2 = objective(&p, &d2.formants, &pick(&trial));
+                    if obj2 < obj {
+                        accepted = Some((trial, x2, d2, obj2));
+                        break;
+                    }
+                }
+                radius *= 0.4;
+            }
+            match accepted {
+                Some((trial, x2, d2, obj2)) => {
+                    map = trial;
+                    x = x2;
+                    data = d2;
+                    steps += 1;
+                    step_no += 1;
+                    fresh = false;
+                    // Little progress: the model is at its limit here (or a local minimum).
+                    if obj2 > settings.stall_ratio * obj {
+                        break;
+                    }
+                }
+                None if !fresh => {
+                    // Retry this step with a Jacobian of the current iterate.
+                    lin = None;
+                    radius = settings.trust_radius;
+                }
+                None => break,
+            }
+        }
+        carried = lin;
+        let fc = formant_cost(&data.formants, &measured, &settings.formant_weights);
+        out.push(RefinedFrame {
+            frame: t,
+            map,
+            positions: x,
+            data,
+            formant_cost: fc,
+            entry,
+            steps,
+            qp_status: qp_worst,
+        });
+    }
+    Ok(out)
+}
+
+/// The antagonist rule inside a QP: of each pair, a muscle already active keeps its partner
+/// at 0; when both are at 0, only the one whose increase lowers the misfit faster may move.
+fn lock_antagonists(
+    problem: &Problem<'_>,
+    map: &[f64],
+    lin: &Linearisation,
+    model_hz: &[f64; N_FORMANTS],
+    measured: &[Option<f64>; N_FORMANTS],
+    settings: &InversionSettings,
+    lower: &mut [f64],
+    upper: &mut [f64],
+) {
+    let col = |m: usize| problem.free.iter().position(|&f| f == m);
+    // Gradient of the formant misfit with respect to each free muscle.
+    let grad = |k: usize| -> f64 {
+        let mut g = 0.0;
+        for f in 0..N_FORMANTS {
+            if let Some(m) = measured[f] {
+                let r = (model_hz[f] - m) / m;
+                g += 2.0 * settings.formant_weights[f] * r * lin.d_formants[k][f] / m;
+            }
+        }
+        g
+    };
+    for &(i, j) in &problem.antagonists {
+        let (Some(ci), Some(cj)) = (col(i), col(j)) else {
+            continue;
+        };
+        if map[i] > 0.0 && map[i] >= map[j] {
+            upper[cj] = 0.0;
+            lower[cj] = 0.0;
+        } else if map[j] > 0.0 {
+            upper[ci] = 0.0;
+            lower[ci] = 0.0;
+        } else if grad(ci) <= grad(cj) {
+            upper[cj] = 0.0;
+        } else {
+            upper[ci] = 0.0;
+        }
+    }
+}

@@ -1,0 +1,254 @@
+//! `vtinv invert` end to end: outputs and their format, determinism across thread counts,
+//! and bad input (clear message, exit code 2, no output file left behind).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::vtinv;
+use vtinv::codebook::{self, toy::ToyModel, BuildOptions, SamplingSpec};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vtinv-invcli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn vowel() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("corpora/vowels/a_fant.wav")
+}
+
+fn default_codebook() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("codebooks/default.vtcb")
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+#[test]
+fn outputs_follow_the_documented_format() {
+    let dir = temp_dir("format");
+    let (out, txy, svg, wav) = (
+        dir.join("r.json"),
+        dir.join("r.txy"),
+        dir.join("r.svg"),
+        dir.join("r.wav"),
+    );
+    let o = vtinv(&[
+        "invert",
+        s(&vowel()),
+        "--out",
+        s(&out),
+        "--txy",
+        s(&txy),
+        "--svg",
+        s(&svg),
+        "--wav",
+        s(&wav),
+        "--quiet",
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        stdout.contains("voiced") && stdout.contains("mean formant misfit"),
+        "{stdout}"
+    );
+    let r = json(&out);
+    assert!(r["version"].is_string() && r["codebook"].is_string());
+    let frames = r["frames"].as_array().unwrap();
+    assert!(frames.len() > 30);
+    let statics: Vec<&serde_json::Value> =
+        frames.iter().filter(|f| f["source"] == "static").collect();
+    assert!(statics.len() > 20, "{} static frames", statics.len());
+    for f in &statics {
+        assert!(f["time_s"].is_f64() && f["voiced"] == true);
+        assert_eq!(f["formants_measured_hz"].as_array().unwrap().len(), 4);
+        assert_eq!(f["formants_model_hz"].as_array().unwrap().len(), 4);
+        let acts = f["activations"].as_object().unwrap();
+        assert!(acts.contains_key("GGp") && acts.contains_key("OO"));
+        for v in acts.values() {
+            let a = v.as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&a));
+        }
+        let af = &f["area_function"];
+        let n = af["length_cm"].as_array().unwrap().len();
+        assert!(n > 10 && af["area_cm2"].as_array().unwrap().len() == n);
+        let pts = f["points_mm"].as_object().unwrap();
+        for p in ["T1", "T2", "T3", "T4", "MNI", "MNM", "UL", "LL"] {
+            let xy = pts[p].as_array().unwrap();
+            assert!(xy[0].as_f64().unwrap().is_finite() && xy[1].as_f64().unwrap().is_finite());
+        }
+        // Shapes stay physiological: volumes within the model's constraint.
+        assert!(f["max_volume_error"].as_f64().unwrap() < 0.05);
+        assert!(f["dynamic"]["formants_model_hz"].is_array());
+    }
+    let targets = r["targets"].as_array().unwrap();
+    assert!(!targets.is_empty());
+    for t in targets {
+        assert!(t["time_s"].is_f64() && t["x_mm"].is_f64() && t["y_mm"].is_f64());
+        assert!(
+            ["tongue_tip", "tongue_dorsum", "jaw"].contains(&t["control_point"].as_str().unwrap())
+        );
+    }
+    // The .txy file is XRMB-readable, at the XRMB frame rate, in the same frame (mm -> cm).
+    let t = vtinv::eval::read_txy(&txy).unwrap();
+    assert!(t.len() > 50);
+    let dt = t.times_s[1] - t.times_s[0];
+    assert!((dt - 0.006866).abs() < 1e-9);
+    let mid = t.frames[t.len() / 2][vtinv::eval::Pellet::T3.index()].unwrap();
+    assert!(mid[0] < -2.0 && mid[0] > -9.0, "T3 x {} cm", mid[0]);
+    assert!(std::fs::read_to_string(&svg).unwrap().starts_with("<svg"));
+    let info = vtinv::analysis::probe_wav(&wav).unwrap();
+    assert!((info.duration_s() - 0.5).abs() < 0.02);
+}
+
+#[test]
+fn result_does_not_depend_on_the_thread_count() {
+    let dir = temp_dir("threads");
+    let mut outs = Vec::new();
+    for n in ["1", "2"] {
+        let out = dir.join(format!("r{n}.json"));
+        let o = vtinv(&[
+            "invert",
+            s(&vowel()),
+            "--out",
+            s(&out),
+            "--threads",
+            n,
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut v = json(&out);
+        // Wall time is the one field allowed to differ.
+        v["summary"]["elapsed_s"] = serde_json::Value::Null;
+        outs.push(serde_json::to_string(&v).unwrap());
+    }
+    assert!(outs[0] == outs[1], "results differ between 1 and 2 threads");
+}
+
+#[test]
+fn an_unvoiced_recording_gives_an_empty_result_with_a_note() {
+    let dir = temp_dir("unvoiced");
+    // Deterministic white noise: no voicing anywhere.
+    let mut state = 12345u64;
+    let noise: Vec<f64> = (0..8000)
+        .map(|_| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.5
+        })
+        .collect();
+    let wav = dir.join("noise.wav");
+    vtinv::analysis::testsignal::write_wav_16bit(&wav, &noise, 16000).unwrap();
+    let out = dir.join("r.json");
+    let o = vtinv(&["invert", s(&wav), "--out", s(&out), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("no voiced frames"), "{stdout}");
+    let r = json(&out);
+    assert_eq!(r["summary"]["voiced_frames"], 0);
+    assert!(r["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|f| f["source"] == "none"));
+    assert!(r["targets"].as_array().unwrap().is_empty());
+}
+
+fn assert_fails_cleanly(args: &[&str], out: &Path, expect: &str) {
+    let _ = std::fs::remove_file(out);
+    let o = vtinv(args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    assert!(
+        err.starts_with("error:") && err.contains(expect),
+        "{args:?}: {err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!out.exists(), "{args:?} left {out:?} behind");
+}
+
+#[test]
+fn bad_input_exits_2_without_output() {
+    let dir = temp_dir("bad");
+    let out = dir.join("r.json");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/analysis");
+    let missing = dir.join("nope.wav");
+    assert_fails_cleanly(&["invert", s(&missing), "--out", s(&out)], &out, "nope.wav");
+    for (f, expect) in [
+        ("empty.wav", "empty"),
+        ("text_file.wav", "not a usable WAV"),
+    ] {
+        let p = data.join(f);
+        assert_fails_cleanly(&["invert", s(&p), "--out", s(&out)], &out, expect);
+    }
+    let v = vowel();
+    // Codebooks: missing, truncated, corrupt, built for another model.
+    let cb_missing = dir.join("none.vtcb");
+    assert_fails_cleanly(
+        &[
+            "invert",
+            s(&v),
+            "--codebook",
+            s(&cb_missing),
+            "--out",
+            s(&out),
+        ],
+        &out,
+        "none.vtcb",
+    );
+    let bytes = std::fs::read(default_codebook()).unwrap();
+    let truncated = dir.join("truncated.vtcb");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    assert_fails_cleanly(
+        &[
+            "invert",
+            s(&v),
+            "--codebook",
+            s(&truncated),
+            "--out",
+            s(&out),
+        ],
+        &out,
+        "truncated",
+    );
+    let text = dir.join("text.vtcb");
+    std::fs::write(&text, "hello").unwrap();
+    assert_fails_cleanly(
+        &["invert", s(&v), "--codebook", s(&text), "--out", s(&out)],
+        &out,
+        "codebook",
+    );
+    let toy = ToyModel::new(22, 40);
+    let other = dir.join("other.vtcb");
+    codebook::build(
+        &toy,
+        &SamplingSpec::uniform(22),
+        &BuildOptions::new(1, 20),
+        &other,
+    )
+    .unwrap();
+    assert_fails_cleanly(
+        &["invert", s(&v), "--codebook", s(&other), "--out", s(&out)],
+        &out,
+        "codebook",
+    );
+    // Absurd parameters.
+    for args in [
+        vec!["--threads", "0"],
+        vec!["--candidates", "0"],
+        vec!["--step-ms", "-5"],
+        vec!["--max-formant", "NaN"],
+        vec!["--dynamic-iterations", "1000"],
+    ] {
+        let mut a = vec!["invert", s(&v), "--out", s(&out)];
+        a.extend(args.iter());
+        assert_fails_cleanly(&a, &out, "");
+    }
+}

@@ -1,0 +1,153 @@
+//! Numerics of the inverse solver checked against slow references: the implicit-
+//! differentiation Jacobian against finite differences of the full static solve, and the
+//! clarabel QP step against projected gradient descent.
+
+use vtinv::codebook::{ModelForward, N_FORMANTS};
+use vtinv::inverse::linearise::{
+    formant_jacobian_by_resolve, Linearisation, LinearisationWorkspace,
+};
+use vtinv::inverse::qp::{objective, solve_step, solve_step_reference, QpStatus, StepProblem};
+
+/// Jacobian columns agree with finite differences (same step) within this fraction of the
+/// column's largest entry plus an absolute floor (Hz per activation unit). What differs is
+/// the linearised shape (implicit differentiation) against the re-solved one: second-order
+/// shape terms, and the jaw/teeth nonlinearities.
+const JACOBIAN_REL_TOL: f64 = 0.06;
+const JACOBIAN_ABS_TOL_HZ: f64 = 5.0;
+
+fn map_of(fw: &ModelForward, pairs: &[(&str, f64)]) -> Vec<f64> {
+    let names = fw.model.muscle_names();
+    let mut m = fw.model.rest_map();
+    for (n, v) in pairs {
+        m[names.iter().position(|x| x == n).unwrap()] = *v;
+    }
+    m
+}
+
+#[test]
+fn implicit_jacobian_matches_finite_differences_of_the_static_solve() {
+    let fw = ModelForward::default_male().unwrap();
+    let names = fw.model.muscle_names();
+    let muscles: Vec<usize> = ["GGp", "HG", "SG", "GGa", "SL", "DIG", "TEa", "OO", "GGm"]
+        .iter()
+        .map(|n| names.iter().position(|x| x == n).unwrap())
+        .collect();
+    let mut ws = LinearisationWorkspace::new(&fw);
+    let cases: [&[(&str, f64)]; 3] = [
+        &[("GGp", 0.6), ("OO", 0.3), ("DIG", 0.2)],
+        &[("HG", 0.5), ("DIG", 0.4), ("GGa", 0.2)],
+        &[("SG", 0.5), ("OO", 0.7), ("TEa", 0.2)],
+    ];
+    let mut worst: f64 = 0.0;
+    for pairs in cases {
+        let map = map_of(&fw, pairs);
+        let (d, x) = fw.evaluate_from(&map, None);
+        assert!(d.flags.is_valid(), "{pairs:?}: base equilibrium invalid");
+        let x = x.unwrap();
+        for h in [0.005] {
+            let lin =
+                Linearisation::compute_with_step(&fw, &mut ws, &x, &map, &muscles, h).unwrap();
+            let fd = formant_jacobian_by_resolve(&fw, &x, &map, &muscles, h).unwrap();
+            for (k, &j) in muscles.iter().enumerate() {
+                let scale = fd[k].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                for f in 0..N_FORMANTS {
+                    let err = (lin.d_formants[k][f] - fd[k][f]).abs();
+                    let tol = JACOBIAN_REL_TOL * scale + JACOBIAN_ABS_TOL_HZ;
+                    worst = worst.max(err / tol);
+                    assert!(
+                        err <= tol,
+                        "{pairs:?} h {h}: d F{}/d {}: implicit {:.1}, finite differences {:.1} Hz",
+                        f + 1,
+                        names[j],
+                        lin.d_formants[k][f],
+                        fd[k][f]
+                    );
+                }
+            }
+        }
+        let lin = Linearisation::compute(&fw, &mut ws, &x, &map, &muscles).unwrap();
+        // The shape prediction is first order: a small step lands near the re-solved shape.
+        let delta: Vec<f64> = muscles
+            .iter()
+            .map(|_| 0.0)
+            .enumerate()
+            .map(|(i, _)| if i == 0 { 0.02 } else { 0.0 })
+            .collect();
+        let mut m2 = map.clone();
+        m2[muscles[0]] += 0.02;
+        let guess = lin.predict_positions(&x, &delta);
+        let (_, x2) = fw.evaluate_from(&m2, Some(&x));
+        let x2 = x2.unwrap();
+        let moved = x
+            .iter()
+            .zip(&x2)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0f64, f64::max);
+        let miss = guess
+            .iter()
+            .zip(&x2)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0f64, f64::max);
+        assert!(
+            miss < 0.2 * moved + 1e-4,
+            "{pairs:?}: predicted shape misses by {miss:.2e} cm for a move of {moved:.2e} cm"
+        );
+    }
+    println!("worst Jacobian error / tolerance: {worst:.2}");
+}
+
+#[test]
+fn clarabel_step_matches_projected_gradient_reference() {
+    // A small problem with active bounds, the trust region and both regularisers.
+    let jac = [
+        [300.0, -400.0, -100.0, 50.0],
+        [-20.0, 350.0, 200.0, -30.0],
+        [150.0, -150.0, -500.0, 100.0],
+        [5.0, 10.0, 40.0, 20.0],
+    ];
+    let current = [0.3, 0.0, 0.5, 0.95];
+    let previous = [0.25, 0.05, 0.5, 0.9];
+    let lower = [0.0; 4];
+    let upper = [1.0, 0.0, 0.8, 1.0];
+    for radius in [0.05, 0.3] {
+        let p = StepProblem {
+            current: &current,
+            previous: Some(&previous),
+            lower: &lower,
+            upper: &upper,
+            model_hz: [500.0, 1500.0, 2500.0, 3500.0],
+            measured_hz: [Some(600.0), Some(1300.0), Some(2400.0), None],
+            jacobian: &jac,
+            weights: [1.0, 1.0, 0.5, 0.25],
+            lambda_previous: 2e-3,
+            lambda_effort: 1e-4,
+            radius,
+        };
+        let step = solve_step(&p).unwrap();
+        assert_eq!(step.status, QpStatus::Solved);
+        let reference = solve_step_reference(&p, 20000);
+        let value = |d: &[f64]| {
+            let mut lin = p.model_hz;
+            for (row, &x) in jac.iter().zip(d) {
+                for k in 0..4 {
+                    lin[k] += row[k] * x;
+                }
+            }
+            let a: Vec<f64> = current.iter().zip(d).map(|(x, y)| x + y).collect();
+            objective(&p, &lin, &a)
+        };
+        let (vq, vr) = (value(&step.delta), value(&reference));
+        assert!(
+            vq <= vr * (1.0 + 1e-4) + 1e-9,
+            "radius {radius}: clarabel objective {vq:.6e} worse than the reference {vr:.6e}"
+        );
+        assert!((step.predicted - vq).abs() <= 1e-12 + 1e-9 * vq);
+        for (j, d) in step.delta.iter().enumerate() {
+            assert!(d.abs() <= radius + 1e-12, "trust region");
+            let a = current[j] + d;
+            assert!(a >= lower[j] - 1e-12 && a <= upper[j] + 1e-12, "bounds");
+        }
+        // The locked muscle (upper 0) stays at 0.
+        assert_eq!(current[1] + step.delta[1], 0.0);
+    }
+}

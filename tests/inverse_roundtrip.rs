@@ -1,0 +1,139 @@
+//! Round trip on ground truth the model itself produces: target sequences articulated by the
+//! dynamic model (targets shifted from the speaker's phone table, rates unlike the tuning
+//! examples), synthesised to audio, analysed, and inverted from the audio alone.
+//!
+//! Prints, per sequence: the tongue-point error (T1-T4, mean Euclidean distance over the
+//! static frames) of the static inversion and of the dynamic re-simulation, the formant
+//! misfit against the measured tracks, and the tracker's own error against the true
+//! formants (context: the inversion can only follow what the tracker measured).
+//!
+//! Acceptance (issue 7) asks 1.6 mm and 2 %; the assertions below are regression bounds at
+//! the level this version reaches (see README "Results"), not the acceptance.
+
+mod common;
+
+use vtinv::acoustics::area_function_of;
+use vtinv::analysis::{analyse_samples, AnalysisSettings};
+use vtinv::codebook::{read, ModelForward};
+use vtinv::control::TargetSequence;
+use vtinv::inverse::groundtruth::{declining_f0, generate};
+use vtinv::inverse::{invert, InversionSettings, Problem, Source};
+use vtinv::model::Speaker;
+
+/// Mean tongue-point error (mm) of the static inversion at most (regression bound).
+const MAX_STATIC_POINT_ERROR_MM: f64 = 7.5;
+/// Median relative F1 and F2 misfit against the measured tracks at most.
+const MAX_MEDIAN_F12_MISFIT: f64 = 0.03;
+
+const SEQUENCES: [(&str, &str); 2] = [
+    (
+        "a-i-a, 200 ms transitions",
+        "hold_ms = 250
+[[target]]
+time_ms = 0
+tongue_tip_mm = [-13, -11]
+tongue_dorsum_mm = [-61, -4]
+jaw_mm = [-5, -17]
+[[target]]
+time_ms = 350
+tongue_dorsum_mm = [-46.5, 14]
+jaw_mm = [-3, -4.5]
+[[target]]
+time_ms = 550
+tongue_tip_mm = [-13, -11]
+tongue_dorsum_mm = [-61, -4]
+jaw_mm = [-5, -17]
+",
+    ),
+    (
+        "e-o, rounded",
+        "hold_ms = 300
+[[target]]
+time_ms = 0
+tongue_dorsum_mm = [-47, 9]
+jaw_mm = [-3, -7]
+[[target]]
+time_ms = 400
+tongue_dorsum_mm = [-65, 2]
+jaw_mm = [-4.5, -14]
+lip_rounding = 0.7
+",
+    ),
+];
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+#[test]
+fn inversion_of_model_generated_speech() {
+    let speaker = Speaker::default_male();
+    let fw = ModelForward::new(&speaker).unwrap();
+    let cb = read(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("codebooks/default.vtcb"))
+        .unwrap();
+    let problem = Problem::new(&fw, &speaker, &cb).unwrap();
+    let settings = InversionSettings::default();
+    println!(
+        "| sequence | static frames | T1-T4 error static (mm) | T1-T4 error dynamic (mm) | \
+         F1-F4 misfit static (%) | F1-F4 misfit dynamic (%) | tracker error F1-F4 (%) |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (label, text) in SEQUENCES {
+        let seq = TargetSequence::from_toml(text, &speaker).unwrap();
+        let gt = generate(&fw, &seq, &declining_f0(120.0), 16000).unwrap();
+        let samples: Vec<f64> = gt.samples.iter().map(|&v| v as f64).collect();
+        let track = analyse_samples(&samples, 16000, &AnalysisSettings::default()).unwrap();
+        let inv = invert(&problem, &track, &settings, &|_, _, _| {}).unwrap();
+        let (mut e_static, mut e_dyn, mut n) = (0.0, 0.0, 0usize);
+        let mut tracker = [0.0; 4];
+        let mut f12 = Vec::new();
+        let mut frames = 0;
+        for f in inv.frames.iter().filter(|f| f.source == Source::Static) {
+            frames += 1;
+            let truth = gt.points_mm_at(&fw, f.time_s);
+            let est = f.points_mm.as_ref().unwrap();
+            let dynamic = &f.dynamic.as_ref().unwrap().points_mm;
+            for p in ["T1", "T2", "T3", "T4"] {
+                e_static += dist(truth[p], est[p]);
+                e_dyn += dist(truth[p], dynamic[p]);
+                n += 1;
+            }
+            let k = gt.frames.partition_point(|g| g.time_s < f.time_s).min(gt.frames.len() - 1);
+            let g = &gt.frames[k];
+            let shape = fw.grid().area_function(&fw.model, &g.positions, &g.activations).unwrap();
+            let true_f = fw.formants_of(&area_function_of(&shape).unwrap()).unwrap().0;
+            let model = f.formants_model_hz.unwrap();
+            for q in 0..4 {
+                if let Some(m) = f.formants_measured_hz[q] {
+                    tracker[q] += 100.0 * (m - true_f[q]).abs() / true_f[q];
+                    if q < 2 {
+                        f12.push((model[q] - m).abs() / m);
+                    }
+                }
+            }
+        }
+        assert!(frames > 40, "{label}: only {frames} static frames");
+        let fmt = |e: &[Option<f64>; 4]| {
+            e.iter()
+                .map(|v| v.map_or("-".into(), |v| format!("{v:.1}")))
+                .collect::<Vec<String>>()
+                .join(" / ")
+        };
+        let dyn_err = inv.summary.dynamic_mean_formant_error_pct.unwrap();
+        println!(
+            "| {label} | {frames} | {:.2} | {:.2} | {} | {} | {} |",
+            e_static / n as f64,
+            e_dyn / n as f64,
+            fmt(&inv.summary.mean_formant_error_pct),
+            fmt(&dyn_err),
+            tracker.map(|v| format!("{:.1}", v / frames as f64)).join(" / ")
+        );
+        let med = common::median(f12);
+        assert!(
+            e_static / (n as f64) <= MAX_STATIC_POINT_ERROR_MM,
+            "{label}: static T1-T4 error {:.2} mm",
+            e_static / n as f64
+        );
+        assert!(med <= MAX_MEDIAN_F12_MISFIT, "{label}: median F1/F2 misfit {med:.3}");
+    }
+}
