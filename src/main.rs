@@ -32,6 +32,8 @@ enum Command {
     Formants(cli::formants::FormantsArgs),
     /// Estimate muscle activations, vocal-tract shapes and targets from a WAV recording.
     Invert(cli::invert::InvertArgs),
+    /// Score an inversion against X-ray microbeam pellet data (one task or a speaker folder).
+    Eval(cli::eval::EvalArgs),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +45,7 @@ fn main() -> ExitCode {
         Command::Codebook(args) => cli::codebook::run(args),
         Command::Formants(args) => cli::formants::run(args),
         Command::Invert(args) => cli::invert::run(args),
+        Command::Eval(args) => cli::eval::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -50,6 +50,10 @@ pub struct InvertArgs {
     /// Analysis-by-synthesis iterations of the dynamic re-simulation (0: static only).
     #[arg(long, default_value_t = InversionSettings::default().dynamic_iterations)]
     pub dynamic_iterations: usize,
+    /// Speaker normalisation: measured formants are divided by this factor before matching
+    /// (a uniform vocal-tract length factor), or `auto` to estimate it in 0.85-1.20.
+    #[arg(long, default_value = "1")]
+    pub formant_scale: String,
     /// Maximum formant of the analysis (Hz): 5000 for a man, about 5500 for a woman.
     #[arg(long, default_value_t = 5000.0, allow_negative_numbers = true)]
     pub max_formant: f64,
@@ -86,6 +90,7 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     let settings = InversionSettings {
         candidates: args.candidates,
         dynamic_iterations: args.dynamic_iterations,
+        formant_scale: parse_scale(&args.formant_scale)?,
         ..Default::default()
     };
     settings.validate()?;
@@ -143,6 +148,17 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     Ok(())
 }
 
+fn parse_scale(text: &str) -> Result<Option<f64>, Error> {
+    if text == "auto" {
+        return Ok(None);
+    }
+    text.parse::<f64>().map(Some).map_err(|_| {
+        Error::InvalidArgument(format!(
+            "--formant-scale {text:?}: a number (1 = none) or `auto`"
+        ))
+    })
+}
+
 /// The codebook of `--codebook`, or the embedded default; checked against the model.
 pub fn load_codebook(
     path: Option<&Path>,
@@ -190,6 +206,9 @@ fn print_summary(inv: &Inversion, input: &Path, duration_s: f64) {
         s.voiced_frames,
         s.refined_frames
     );
+    if s.formant_scale != 1.0 {
+        println!("  speaker formant scale: {:.3}", s.formant_scale);
+    }
     println!(
         "  mean formant misfit F1-F4 (static):  {}",
         fmt(&s.mean_formant_error_pct)

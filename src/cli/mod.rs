@@ -2,6 +2,7 @@
 
 pub mod articulate;
 pub mod codebook;
+pub mod eval;
 pub mod formants;
 pub mod invert;
 pub mod simulate;

@@ -25,10 +25,12 @@
 //! [`super::read_expecting`]) when any of those changes.
 //!
 //! ## Default sampling ([`default_sampling`])
-//! The 12 tongue and jaw muscles the controller drives (GGa GGm GGp HG SG SL IL DIG LPi TEa
-//! MP TEp) and OO sample [0, 1], except the jaw closers (TEa, TEp, MP) which sample [0, 0.8]
-//! so that fewer entries clench the teeth; the passive muscles MAS, SH, STH, SP and the
-//! muscles the controller does not drive (T, V, GH, MH, LPs) are fixed at 0. The speaker's antagonist pairs apply.
+//! The 17 non-passive tongue and jaw muscles and OO sample [0, 1], except the jaw
+//! closers (TEa, TEp, MP, LPs) which sample [0, 0.8] so that fewer entries clench the teeth;
+//! the passive muscles MAS, SH, STH, SP are fixed at 0. (Restricting the codebook to the
+//! controller's 12 muscles was tried: coverage barely changed, but the inversion lost the
+//! intrinsic muscles' reach in F2 — mean F2 misfit on arctic_a0007 rose from 5.7 to 8.5 % —
+//! and the round trip did not improve.) The speaker's antagonist pairs apply.
 //! A fraction of entries is drawn in balls around vowel-like MAPs ([`VOWEL_CENTRES`]).
 
 use super::sampling::{SamplingSpec, SpeechCentres};
@@ -61,11 +63,6 @@ const MODEL_POINTS: [&str; 7] = [
 
 /// Muscles fixed at 0 in the default sampling (passive in the controller).
 pub const PASSIVE_MUSCLES: [&str; 4] = ["MAS", "SH", "STH", "SP"];
-/// Muscles the target-based controller does not drive (see
-/// [`crate::control::ControlPoint::muscles`]), also fixed at 0: a codebook of the
-/// controller's 12 muscles and the lips is denser where speech is, and the inversion then
-/// explains a recording with the muscles the control strategy uses.
-pub const UNCONTROLLED_MUSCLES: [&str; 5] = ["T", "V", "GH", "MH", "LPs"];
 /// Jaw closers, sampled in [0, [`JAW_CLOSER_MAX`]].
 pub const JAW_CLOSERS: [&str; 4] = ["TEa", "TEp", "MP", "LPs"];
 pub const JAW_CLOSER_MAX: f64 = 0.8;
@@ -197,8 +194,7 @@ pub fn default_sampling(
     let n = layout.muscle_names.len();
     let mut spec = SamplingSpec::uniform(n);
     for (i, name) in layout.muscle_names.iter().enumerate() {
-        if PASSIVE_MUSCLES.contains(&name.as_str()) || UNCONTROLLED_MUSCLES.contains(&name.as_str())
-        {
+        if PASSIVE_MUSCLES.contains(&name.as_str()) {
             spec.ranges[i] = [0.0, 0.0];
         } else if JAW_CLOSERS.contains(&name.as_str()) {
             spec.ranges[i] = [0.0, JAW_CLOSER_MAX];

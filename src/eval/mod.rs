@@ -14,10 +14,13 @@
 //!   affine correction of the tongue region fitted on a calibration window only.
 //! - [`mod@score`]: resampling estimates to the XRMB frame times, RMSE / Pearson r / Euclidean
 //!   distance per pellet, pellet-to-outline distances.
+//! - [`run`]: one inversion against one task (speaker alignment, scores, report, CSV table),
+//!   the library side of `vtinv eval`.
 //! - [`fixture`]: synthetic XRMB-format fixtures (no real XRMB data may be committed).
 
 pub mod align;
 pub mod fixture;
+pub mod run;
 pub mod score;
 pub mod xrmb;
 
@@ -26,6 +29,10 @@ pub use align::{
     Alignment, Similarity,
 };
 pub use fixture::{synth_txy, write_fixture, FixtureOptions, FixturePaths};
+pub use run::{
+    evaluate, folder_tasks, format_csv, matching_wav, model_palate, split_midsagittal_wall,
+    AlignmentReport, Estimate, EvalSettings, Evaluation, FolderTask, PalateInputs, TaskFiles,
+};
 pub use score::{
     outline_distances, paired_frames, point_to_polyline_distance, resample_track, score, DimScore,
     OutlineScore, PelletScore, ScoreReport, ScoreSettings,

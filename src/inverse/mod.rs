@@ -93,7 +93,20 @@ pub struct InversionSettings {
     pub block_frames: usize,
     /// Analysis-by-synthesis iterations of the dynamic re-simulation (0: static only).
     pub dynamic_iterations: usize,
+    /// Speaker normalisation: the measured formants are divided by this factor before they
+    /// are matched (a uniform vocal-tract length factor: the speaker's tract is the model's
+    /// divided by it). `None`: estimated per recording in [[`SCALE_RANGE`]] (see
+    /// [`estimate_formant_scale`]); `Some(1.0)` (default): no normalisation. On
+    /// arctic_a0007 the estimate (1.10) lowered the F3 misfit but raised F2's, so it is not
+    /// the default.
+    pub formant_scale: Option<f64>,
 }
+
+/// Range and step of the estimated formant scale.
+pub const SCALE_RANGE: (f64, f64, f64) = (0.85, 1.20, 0.005);
+/// Per-frame cap of the scale-fit cost (a 10 % misfit): frames the tracker got wrong do not
+/// decide the factor.
+pub const SCALE_COST_CAP: f64 = 0.01;
 
 impl Default for InversionSettings {
     fn default() -> Self {
@@ -101,14 +114,15 @@ impl Default for InversionSettings {
             candidates: 24,
             formant_weights: [1.0, 1.0, 0.5, 0.25],
             jump_weight_per_mm2: 2e-4,
-            gauss_newton_steps: 3,
-            trust_radius: 0.25,
+            gauss_newton_steps: 4,
+            trust_radius: 0.15,
             lambda_previous: 2e-3,
             lambda_effort: 1e-5,
             objective_tolerance: 2.5e-5,
-            stall_ratio: 0.8,
+            stall_ratio: 0.9,
             block_frames: 20,
             dynamic_iterations: 1,
+            formant_scale: Some(1.0),
         }
     }
 }
@@ -150,6 +164,11 @@ impl InversionSettings {
         }
         if self.block_frames == 0 {
             return bad("block frames must be >= 1");
+        }
+        if let Some(f) = self.formant_scale {
+            if !(f.is_finite() && (0.5..=2.0).contains(&f)) {
+                return bad("formant scale must be in [0.5, 2]");
+            }
         }
         if self.dynamic_iterations > 20 {
             return bad("at most 20 dynamic iterations");
@@ -245,12 +264,73 @@ pub fn invert(
     progress: Progress<'_>,
 ) -> Result<Inversion, InverseError> {
     settings.validate()?;
-    let cands = candidates::frame_candidates(problem, track, settings);
-    let path = candidates::best_path(problem, track, &cands, settings);
-    let refined = refine::refine_path(problem, track, &path, settings, progress)?;
-    let mut inversion = output::assemble(problem, track, &refined, settings);
+    let scale = match settings.formant_scale {
+        Some(f) => f,
+        None => estimate_formant_scale(problem, track, settings),
+    };
+    let scaled = scaled_track(track, scale);
+    let cands = candidates::frame_candidates(problem, &scaled, settings);
+    let path = candidates::best_path(problem, &scaled, &cands, settings);
+    let refined = refine::refine_path(problem, &scaled, &path, settings, progress)?;
+    let mut inversion = output::assemble(problem, &scaled, &refined, settings);
     if settings.dynamic_iterations > 0 && inversion.summary.refined_frames > 0 {
-        dynamic::resimulate(problem, track, &refined, &mut inversion, settings, progress)?;
+        dynamic::resimulate(problem, &scaled, &refined, &mut inversion, settings, progress)?;
     }
+    output::unscale(&mut inversion, track, scale);
     Ok(inversion)
+}
+
+/// The track with every formant divided by `scale` (bandwidths too).
+fn scaled_track(track: &Track, scale: f64) -> Track {
+    let mut t = track.clone();
+    for f in &mut t.frames {
+        for v in f.formants_hz.iter_mut().chain(f.bandwidths_hz.iter_mut()) {
+            *v = v.map(|x| x / scale);
+        }
+    }
+    t
+}
+
+/// The speaker's formant scale: the factor of [`SCALE_RANGE`] whose scaled formants the
+/// codebook explains best, i.e. the smallest sum over usable frames of the nearest
+/// candidate's formant cost (capped at [`SCALE_COST_CAP`] per frame). Deterministic; 1.0
+/// when no frame is usable.
+pub fn estimate_formant_scale(
+    problem: &Problem<'_>,
+    track: &Track,
+    settings: &InversionSettings,
+) -> f64 {
+    use rayon::prelude::*;
+    let frames: Vec<&crate::analysis::Frame> =
+        track.frames.iter().filter(|f| candidates::usable(f)).collect();
+    if frames.is_empty() {
+        return 1.0;
+    }
+    let (lo, hi, step) = SCALE_RANGE;
+    let n = ((hi - lo) / step).round() as usize + 1;
+    let costs: Vec<f64> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let s = lo + step * i as f64;
+            frames
+                .iter()
+                .map(|f| {
+                    let m = f.formants_hz.map(|v| v.map(|x| x / s));
+                    let q = [m[0].unwrap_or(0.0), m[1].unwrap_or(0.0), m[2].unwrap_or(0.0)];
+                    problem
+                        .index
+                        .knn(q, 4)
+                        .iter()
+                        .map(|&(e, _)| {
+                            let ef = problem.codebook.entry(e).formants;
+                            let model = [ef[0] as f64, ef[1] as f64, ef[2] as f64, ef[3] as f64];
+                            candidates::formant_cost(&model, &m, &settings.formant_weights)
+                        })
+                        .fold(SCALE_COST_CAP, f64::min)
+                })
+                .sum::<f64>()
+        })
+        .collect();
+    let best = (0..n).fold(0, |b, i| if costs[i] < costs[b] { i } else { b });
+    lo + step * best as f64
 }

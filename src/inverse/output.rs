@@ -79,6 +79,11 @@ pub struct InversionSummary {
     /// Same for the dynamic re-simulation over the same frames (when run).
     pub dynamic_mean_formant_error_pct: Option<[Option<f64>; N_FORMANTS]>,
     pub elapsed_s: f64,
+    /// Speaker normalisation factor: measured formants were matched after division by it;
+    /// model formants are reported multiplied by it and section lengths divided by it (the
+    /// speaker's tract is the model's shortened by this factor; shapes and points are the
+    /// model anatomy's).
+    pub formant_scale: f64,
     pub note: Option<String>,
 }
 
@@ -302,6 +307,7 @@ pub fn assemble(
             mean_formant_error_pct: errors,
             dynamic_mean_formant_error_pct: None,
             elapsed_s: 0.0,
+            formant_scale: 1.0,
             note,
         },
         frames,
@@ -310,5 +316,26 @@ pub fn assemble(
             .iter()
             .map(|r| r.as_ref().map(|r| r.positions.clone()))
             .collect(),
+    }
+}
+
+/// Undo the speaker normalisation for the output: measured formants back to the recording's,
+/// model formants times `scale`, section lengths divided by it. (Relative misfits are
+/// unchanged by a common factor, so the summary's errors stay valid.)
+pub fn unscale(inv: &mut Inversion, track: &Track, scale: f64) {
+    inv.summary.formant_scale = scale;
+    for (f, orig) in inv.frames.iter_mut().zip(&track.frames) {
+        f.formants_measured_hz = orig.formants_hz;
+        if let Some(m) = f.formants_model_hz.as_mut() {
+            m.iter_mut().for_each(|v| *v *= scale);
+        }
+        if let Some(a) = f.area_function.as_mut() {
+            a.length_cm.iter_mut().for_each(|v| *v /= scale);
+        }
+        if let Some(d) = f.dynamic.as_mut() {
+            if let Some(m) = d.formants_model_hz.as_mut() {
+                m.iter_mut().for_each(|v| *v *= scale);
+            }
+        }
     }
 }

@@ -1,6 +1,14 @@
 //! Static equilibrium under a constant MAP: the shape the model settles to, found by Newton's
-//! method with a backtracking line search on the residual force, far faster than
+//! method with a backtracking (Armijo) line search on the potential energy, far faster than
 //! integrating the dynamics until still.
+//!
+//! Newton's linear model is poor for two stiff nonlinearities: a rotation of the bony jaw and
+//! hyoid, linearised, stretches their rigid links (~1e8 dyne/cm) to second order, and a
+//! sliding condyle leaves its curved path (penalty 1e9 dyne/cm) to second order. Every trial
+//! point of the line search therefore gets second-order corrections (exact rotation of the
+//! rigid groups, the condyle put back at the linearly predicted gap), and each
+//! factorisation is reused for a few chord steps while they contract. None of this changes
+//! the equilibrium, only the path to it.
 //!
 //! At equilibrium the Maxwell branches are relaxed (their dashpots have crept to zero
 //! force), so the forces are the links' springs, the passive and active muscle branches,
@@ -8,8 +16,11 @@
 //! the assembled tangent is checked against finite differences in the tests.
 
 use super::assembly::{MatrixValues, SpdSolver};
-use super::forces::MatrixCoefficients;
+use super::forces::{MatrixCoefficients, System};
+use super::mesh::{hyoid_node, jaw_node, tongue_node, PLANES, RAYS};
 use super::{Map, Model, ModelError, V3};
+use std::cell::RefCell;
+use std::sync::{Arc, Weak};
 
 /// Settings of the static solver.
 #[derive(Debug, Clone, Copy)]
@@ -57,6 +68,64 @@ pub struct StaticSolution {
     pub contacts: usize,
 }
 
+/// Chord steps (same factorisation, new forces) after each Newton step at most.
+const CHORD_STEPS: usize = 6;
+/// A chord step is taken only while it is at most this fraction of the previous step.
+const CHORD_CONTRACTION: f64 = 0.8;
+/// A Newton step cut below this fraction by the line search counts as a stall.
+const STALLED_ALPHA: f64 = 1.0 / 16.0;
+/// Largest scale of the inertial regularisation while stalled.
+const MAX_DAMP: f64 = 1e6;
+
+thread_local! {
+    /// The last solver of this thread with the system it was built for: the symbolic
+    /// factorisation costs about as much as a numeric one, so warm solves reuse it.
+    static SOLVER_CACHE: RefCell<Option<(Weak<System>, SpdSolver)>> = const { RefCell::new(None) };
+}
+
+/// A solver for `system`'s pattern: the cached one when it belongs to this very system.
+fn take_solver(system: &Arc<System>) -> SpdSolver {
+    let cached = SOLVER_CACHE.with(|c| c.borrow_mut().take());
+    match cached {
+        Some((weak, solver)) if weak.upgrade().is_some_and(|s| Arc::ptr_eq(&s, system)) => solver,
+        _ => SpdSolver::new(&system.pattern),
+    }
+}
+
+fn return_solver(system: &Arc<System>, solver: SpdSolver) {
+    SOLVER_CACHE.with(|c| *c.borrow_mut() = Some((Arc::downgrade(system), solver)));
+}
+
+/// Replace the linearised rotation of a rigid group (reduced node indices `group`, fitted
+/// on its first `fit` members) in the sagittal plane by the exact one: from q to q + s the
+/// best-fit rotation angle theta of the fitted nodes is found, and every node of the group
+/// gets (R(theta) - I - theta J)(x - c), the second-order part of the rotation that the
+/// Newton step (linear in theta) leaves out and that stretches the stiff links.
+fn rotation_correction(q: &[f64], trial: &mut [f64], group: &[usize], fit: usize) {
+    let n = fit as f64;
+    let (mut cq, mut cp) = ([0.0; 2], [0.0; 2]);
+    for &r in &group[..fit] {
+        for k in 0..2 {
+            cq[k] += q[3 * r + k] / n;
+            cp[k] += trial[3 * r + k] / n;
+        }
+    }
+    let (mut cross, mut dot) = (0.0, 0.0);
+    for &r in &group[..fit] {
+        let a = [q[3 * r] - cq[0], q[3 * r + 1] - cq[1]];
+        let b = [trial[3 * r] - cp[0], trial[3 * r + 1] - cp[1]];
+        cross += a[0] * b[1] - a[1] * b[0];
+        dot += a[0] * b[0] + a[1] * b[1];
+    }
+    let theta = cross.atan2(dot);
+    let (c1, s1) = (theta.cos() - 1.0, theta.sin() - theta);
+    for &r in group {
+        let a = [q[3 * r] - cq[0], q[3 * r + 1] - cq[1]];
+        trial[3 * r] += c1 * a[0] - s1 * a[1];
+        trial[3 * r + 1] += s1 * a[0] + c1 * a[1];
+    }
+}
+
 fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
@@ -92,7 +161,7 @@ pub fn static_equilibrium(
     let mut lengths = vec![0.0; body.fibres.len()];
     let mut rhs = vec![0.0; nr];
     let mut matrix = MatrixValues::zeros(&sys.pattern);
-    let mut solver = SpdSolver::new(&sys.pattern);
+    let mut solver = take_solver(&model.system);
     let tau = settings.regularisation_s;
     let coeffs = MatrixCoefficients {
         mass: 1.0 / (tau * tau),
@@ -130,6 +199,55 @@ pub fn static_equilibrium(
         };
     assemble(&q, &mut x, &mut rhs, Some((&mut matrix, coeffs)));
     let mut residual = norm(&rhs);
+    // The condyle path constraint h(q) = y_c - p(x_c) on the reduced coordinates of the
+    // condyles (both sides share them), with its slope.
+    let cr = 3 * sys.dofs.target[body.condyles[0]].reduced;
+    let gap_of = |q: &[f64]| -> (f64, f64) {
+        let (yp, slope) = body.condyle_path_y(0, q[cr]);
+        (q[cr + 1] - yp, slope)
+    };
+    let energy_at = |q: &[f64], x: &mut Vec<V3>| {
+        sys.dofs.expand(q, x);
+        sys.energy(body, x, map)
+    };
+    // Rigid groups: the jaw (fitted on its own points, applied also to the tongue's inner
+    // ring, which the bony links tie to the symphysis) and the hyoid.
+    let reduced = |n: usize| sys.dofs.target[n].reduced;
+    let mut jaw_group: Vec<usize> = Vec::new();
+    for side in 0..2 {
+        for k in 0..4 {
+            jaw_group.push(reduced(jaw_node(side, k)));
+        }
+    }
+    jaw_group.sort_unstable();
+    jaw_group.dedup();
+    let jaw_fit = jaw_group.len();
+    for plane in 0..PLANES {
+        for ray in 0..RAYS {
+            let r = reduced(tongue_node(plane, ray, 0));
+            if !jaw_group.contains(&r) {
+                jaw_group.push(r);
+            }
+        }
+    }
+    let mut hyoid_group: Vec<usize> = Vec::new();
+    for side in 0..2 {
+        for k in 0..4 {
+            hyoid_group.push(reduced(hyoid_node(side, k)));
+        }
+    }
+    hyoid_group.sort_unstable();
+    hyoid_group.dedup();
+    let hyoid_fit = hyoid_group.len();
+    let mut step = vec![0.0; nr];
+    let mut scratch = vec![0.0; nr];
+    let mut w = vec![0.0; nr];
+    let mut e_cur = energy_at(&q, &mut x);
+    // Levenberg-Marquardt-like scale of the inertial regularisation: raised only while the
+    // line search stalls (a Newton direction that is barely a descent direction), back to
+    // the plain `regularisation_s` as soon as full steps are accepted again. It changes the
+    // steps, never the equilibrium.
+    let mut damp = 1.0f64;
     for iter in 0..settings.max_iterations {
         if !residual.is_finite() {
             return Err(ModelError::Diverged {
@@ -137,56 +255,144 @@ pub fn static_equilibrium(
                 reason: "non-finite force in the static solve".into(),
             });
         }
-        if solver.factorize(&matrix).is_err() {
+        let mut factored = solver.factorize(&matrix).is_ok();
+        if !factored && damp > 1.0 {
+            damp = 1.0;
+            assemble(&q, &mut x, &mut scratch, Some((&mut matrix, coeffs)));
+            factored = solver.factorize(&matrix).is_ok();
+        }
+        if !factored {
             // The exact tangent is indefinite here (strongly compressed links): fall back to
             // the clipped, positive semi-definite one for this iteration.
-            let mut scratch = vec![0.0; nr];
             assemble(&q, &mut x, &mut scratch, Some((&mut matrix, clipped)));
             if solver.factorize(&matrix).is_err() {
                 status = StaticStatus::NumericalError;
                 break;
             }
         }
-        let mut step = rhs.clone();
-        solver.solve_in_place(&mut step);
-        let largest = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        // Backtracking on the potential energy (Armijo): the forces are minus its gradient,
-        // so `rhs . step` is the energy decrease rate along the Newton direction.
-        sys.dofs.expand(&q, &mut x);
-        let e0 = sys.energy(body, &x, map);
-        let slope: f64 = rhs.iter().zip(&step).map(|(r, s)| r * s).sum();
-        let mut alpha = 1.0;
-        let mut accepted = false;
-        for _ in 0..settings.max_line_search {
-            for i in 0..nr {
-                q_try[i] = q[i] + alpha * step[i];
+        iterations = iter + 1;
+        // w = K^-1 grad(h): the cheapest way, in the Newton metric, to move the condyle across
+        // its path (for the second-order correction below).
+        let (_, slope_c) = gap_of(&q);
+        w.iter_mut().for_each(|v| *v = 0.0);
+        w[cr] = -slope_c;
+        w[cr + 1] = 1.0;
+        solver.solve_in_place(&mut w);
+        let gw = -slope_c * w[cr] + w[cr + 1];
+        let mut first_alpha = 1.0;
+        let mut prev_largest = f64::INFINITY;
+        let mut converged = false;
+        // A Newton step, then up to CHORD_STEPS chord steps with the same factorisation (a
+        // force evaluation and a solve cost about a tenth of an assembly and factorisation)
+        // while they contract well.
+        for inner in 0..=CHORD_STEPS {
+            if inner > 0 {
+                assemble(&q, &mut x, &mut rhs, None);
             }
-            sys.dofs.expand(&q_try, &mut x);
-            let e = sys.energy(body, &x, map);
-            if e.is_finite() && e <= e0 - 1e-4 * alpha * slope {
-                accepted = true;
+            step.copy_from_slice(&rhs);
+            solver.solve_in_place(&mut step);
+            let largest = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if inner > 0 && !(largest <= CHORD_CONTRACTION * prev_largest) {
                 break;
             }
-            alpha *= 0.5;
-        }
-        if !accepted {
-            // No decrease: keep the smallest step tried (the residual is at round-off level
-            // or the tangent is poor there); convergence is then judged by the update size.
-            for i in 0..nr {
-                q_try[i] = q[i] + alpha * step[i];
+            let contracted = inner == 0 || largest <= 0.5 * prev_largest;
+            prev_largest = largest;
+            // Backtracking on the potential energy (Armijo): the forces are minus its gradient,
+            // so `rhs . step` is the energy decrease rate along the Newton direction.
+            let e0 = e_cur;
+            let slope: f64 = rhs.iter().zip(&step).map(|(r, s)| r * s).sum();
+            let (h0, _) = gap_of(&q);
+            let gd = -slope_c * step[cr] + step[cr + 1];
+            let trials = if inner == 0 {
+                settings.max_line_search
+            } else {
+                1
+            };
+            let mut alpha = 1.0;
+            let mut accepted = false;
+            for _ in 0..trials {
+                for i in 0..nr {
+                    q_try[i] = q[i] + alpha * step[i];
+                }
+                // The jaw and hyoid turn by up to a few degrees per step: keep them rigid.
+                rotation_correction(&q, &mut q_try, &jaw_group, jaw_fit);
+                rotation_correction(&q, &mut q_try, &hyoid_group, hyoid_fit);
+                if gw > 0.0 {
+                    // Second-order correction of the condyle path: the linearised step
+                    // predicts the gap h0 + alpha g.d, but the cubic path's curvature makes
+                    // the actual one differ by ~ kappa dx^2 / 2, which the 1e9 dyne/cm penalty
+                    // turns into an energy barrier forcing tiny steps whenever the condyle
+                    // slides. Remove the difference along w (a 1D Newton iteration).
+                    let target = h0 + alpha * gd;
+                    for _ in 0..3 {
+                        let delta = gap_of(&q_try).0 - target;
+                        if delta.abs() < 1e-12 {
+                            break;
+                        }
+                        let c = -delta / gw;
+                        for i in 0..nr {
+                            q_try[i] += c * w[i];
+                        }
+                    }
+                }
+                let e = energy_at(&q_try, &mut x);
+                if e.is_finite() && e <= e0 - 1e-4 * alpha * slope {
+                    accepted = true;
+                    e_cur = e;
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            if !accepted {
+                if inner > 0 {
+                    break;
+                }
+                // No decrease: keep the smallest step tried (the residual is at round-off level
+                // or the tangent is poor there); convergence is then judged by the update size.
+                for i in 0..nr {
+                    q_try[i] = q[i] + alpha * step[i];
+                }
+                e_cur = energy_at(&q_try, &mut x);
+            }
+            if inner == 0 {
+                first_alpha = alpha;
+            }
+            let moved = q
+                .iter()
+                .zip(&q_try)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            std::mem::swap(&mut q, &mut q_try);
+            // A chord step only counts as converged when it contracts fast (its error is then
+            // below its size).
+            if moved < settings.tolerance_cm && contracted {
+                converged = true;
+                break;
             }
         }
-        std::mem::swap(&mut q, &mut q_try);
-        let diag = assemble(&q, &mut x, &mut rhs, Some((&mut matrix, coeffs)));
-        contacts = diag.contacts;
-        residual = norm(&rhs);
-        iterations = iter + 1;
-        if alpha * largest < settings.tolerance_cm {
+        if converged {
+            let diag = assemble(&q, &mut x, &mut rhs, None);
+            contacts = diag.contacts;
+            residual = norm(&rhs);
             status = StaticStatus::Converged;
             break;
         }
+        damp = if first_alpha >= 1.0 {
+            (damp * 0.1).max(1.0)
+        } else if first_alpha < STALLED_ALPHA {
+            (damp * 100.0).min(MAX_DAMP)
+        } else {
+            damp
+        };
+        let damped = MatrixCoefficients {
+            mass: coeffs.mass * damp,
+            ..coeffs
+        };
+        let diag = assemble(&q, &mut x, &mut rhs, Some((&mut matrix, damped)));
+        contacts = diag.contacts;
+        residual = norm(&rhs);
     }
     sys.dofs.expand(&q, &mut x);
+    return_solver(&model.system, solver);
     Ok(StaticSolution {
         status,
         positions: x,

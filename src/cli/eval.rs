@@ -1,0 +1,497 @@
+//! `vtinv eval`: score an inversion against X-ray microbeam (XRMB) pellet data.
+//!
+//! One task: `--txy tpNNN.txy` with `--wav` (default: the `.wav` of the same name), the
+//! inversion is run on the audio and its points scored; or `--estimate RESULT.json` (an
+//! `invert --out` file) is scored as it is. A folder: `--dir SPEAKER_DIR` scores every
+//! `tpNNN.txy` with its `tpNNN.wav` in parallel (rayon over tasks; output in name order) and
+//! writes the table of `--out-csv`. With `PAL.DAT` (given by `--pal`, or present in the
+//! folder) the estimate is mapped into the recorded speaker's frame by a similarity fitted on
+//! the palate only; see `vtinv::eval::run` for what is fitted on what.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use vtinv::analysis::{self, AnalysisSettings, ChannelSelect};
+use vtinv::codebook::{self, Codebook, ModelForward};
+use vtinv::eval::{
+    evaluate, folder_tasks, format_csv, matching_wav, model_palate, read_pal, read_pha, read_txy,
+    Estimate, EvalSettings, Evaluation, PalateInputs, Pellet, Point, TaskFiles, Txy,
+};
+use vtinv::inverse::{self, InversionSettings, Problem};
+use vtinv::model::Speaker;
+use vtinv::svg::{Panel, Svg};
+use vtinv::Error;
+
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// Measured pellet trajectories of one task (XRMB .txy).
+    #[arg(long, conflicts_with = "dir")]
+    pub txy: Option<PathBuf>,
+    /// Audio of the task (default: the .wav next to the .txy, same name).
+    #[arg(long, conflicts_with = "estimate")]
+    pub wav: Option<PathBuf>,
+    /// Score this `vtinv invert --out` result instead of running the inversion.
+    #[arg(long)]
+    pub estimate: Option<PathBuf>,
+    /// Score every tpNNN.txy + tpNNN.wav of a speaker folder (with its PAL.DAT, PHA.DAT).
+    #[arg(long)]
+    pub dir: Option<PathBuf>,
+    /// Palate outline of the recorded speaker (XRMB PAL.DAT): align the speakers on it.
+    #[arg(long)]
+    pub pal: Option<PathBuf>,
+    /// Two posterior pharyngeal wall points (XRMB PHA.DAT), added to the alignment.
+    #[arg(long)]
+    pub pha: Option<PathBuf>,
+    /// Report (JSON): alignment, what was fitted on what, scores per pellet (with --dir: an
+    /// array, one report per task).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Table of `--dir` (CSV): task,pellet,dim,rmse_mm,r,n_frames.
+    #[arg(long)]
+    pub out_csv: Option<PathBuf>,
+    /// Picture (one task): measured and estimated trajectories per pellet over time (SVG).
+    #[arg(long)]
+    pub svg: Option<PathBuf>,
+    /// Codebook file; default: the embedded copy of codebooks/default.vtcb.
+    #[arg(long)]
+    pub codebook: Option<PathBuf>,
+    /// Speaker anatomy (JSON); the codebook must have been built for it.
+    #[arg(long)]
+    pub speaker: Option<PathBuf>,
+    /// Worker threads (default: all cores). The result does not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Maximum formant of the analysis (Hz): 5000 for a man, about 5500 for a woman.
+    #[arg(long, default_value_t = 5000.0, allow_negative_numbers = true)]
+    pub max_formant: f64,
+    /// Nothing on stdout but the summary.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+struct Shared {
+    forward: ModelForward,
+    speaker: Speaker,
+    /// Loaded only when an inversion is run.
+    codebook: Option<Codebook>,
+    palate: (Vec<Point>, Vec<Point>),
+}
+
+struct Anatomy {
+    pal: Option<Vec<Point>>,
+    pha: Option<[Point; 2]>,
+}
+
+impl Anatomy {
+    fn inputs<'a>(&'a self, shared: &'a Shared) -> Option<PalateInputs<'a>> {
+        self.pal.as_ref().map(|p| PalateInputs {
+            model_palate: &shared.palate.0,
+            model_pharynx: &shared.palate.1,
+            recorded_palate: p,
+            recorded_pharynx: self.pha.as_ref(),
+        })
+    }
+}
+
+pub fn run(args: EvalArgs) -> Result<(), Error> {
+    let start = Instant::now();
+    if args.threads == Some(0) {
+        return Err(Error::InvalidArgument(
+            "--threads must be at least 1".into(),
+        ));
+    }
+    if !(args.max_formant.is_finite() && args.max_formant > 0.0) {
+        return Err(Error::InvalidArgument(format!(
+            "--max-formant {}: must be a positive frequency in Hz",
+            args.max_formant
+        )));
+    }
+    let work = || -> Result<(), Error> {
+        match (&args.txy, &args.dir) {
+            (Some(txy), None) => run_one(&args, txy),
+            (None, Some(dir)) => run_dir(&args, dir),
+            _ => Err(Error::InvalidArgument(
+                "give --txy FILE (one task) or --dir SPEAKER_DIR (a speaker folder)".into(),
+            )),
+        }
+    };
+    match args.threads {
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| codebook::CodebookError::ThreadPool(e.to_string()))?
+            .install(work)?,
+        None => work()?,
+    }
+    if !args.quiet {
+        println!("  time taken: {:.2} s", start.elapsed().as_secs_f64());
+    }
+    Ok(())
+}
+
+fn load_shared(args: &EvalArgs, with_codebook: bool) -> Result<Shared, Error> {
+    let speaker = super::load_speaker(args.speaker.as_ref())?;
+    let forward = ModelForward::new(&speaker)?;
+    let codebook = if with_codebook {
+        let (cb, _) = super::invert::load_codebook(args.codebook.as_deref(), &forward)?;
+        Some(cb)
+    } else {
+        None
+    };
+    let palate = model_palate(&forward.model);
+    Ok(Shared {
+        forward,
+        speaker,
+        codebook,
+        palate,
+    })
+}
+
+fn read_anatomy(pal: Option<&Path>, pha: Option<&Path>) -> Result<Anatomy, Error> {
+    let pal = pal.map(read_pal).transpose()?;
+    let pha = pha.map(read_pha).transpose()?;
+    if pha.is_some() && pal.is_none() {
+        return Err(Error::InvalidArgument(
+            "--pha needs --pal (the alignment is fitted on the palate)".into(),
+        ));
+    }
+    Ok(Anatomy { pal, pha })
+}
+
+fn analysis_settings(args: &EvalArgs) -> AnalysisSettings {
+    let mut s = AnalysisSettings::default();
+    s.formant.max_formant_hz = args.max_formant;
+    s
+}
+
+/// Check a WAV (before any work) and return its duration.
+fn probe(wav: &Path, settings: &AnalysisSettings) -> Result<f64, Error> {
+    let info = analysis::probe_wav(wav)?;
+    settings.analysis_rate_hz(info.sample_rate_hz)?;
+    Ok(info.duration_s())
+}
+
+/// Run the inversion on a WAV (no progress output).
+fn invert_wav(shared: &Shared, wav: &Path, settings: &AnalysisSettings) -> Result<Estimate, Error> {
+    let codebook = shared
+        .codebook
+        .as_ref()
+        .expect("codebook loaded for inversions");
+    let problem = Problem::new(&shared.forward, &shared.speaker, codebook)?;
+    let (track, _) = analysis::analyse_wav(wav, ChannelSelect::Mix, settings)?;
+    let inv = inverse::invert(
+        &problem,
+        &track,
+        &InversionSettings::default(),
+        &|_, _, _| {},
+    )?;
+    if inv.summary.refined_frames == 0 {
+        return Err(Error::InvalidArgument(format!(
+            "{}: no voiced frame could be inverted, nothing to score",
+            wav.display()
+        )));
+    }
+    Ok(Estimate::from_inversion(&inv))
+}
+
+fn task_name(txy: &Path) -> String {
+    txy.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| txy.display().to_string())
+}
+
+fn run_one(args: &EvalArgs, txy_path: &Path) -> Result<(), Error> {
+    if args.out_csv.is_some() {
+        return Err(Error::InvalidArgument("--out-csv goes with --dir".into()));
+    }
+    // Every input is read and checked before any work or output.
+    let measured = read_txy(txy_path)?;
+    let anatomy = read_anatomy(args.pal.as_deref(), args.pha.as_deref())?;
+    let settings = analysis_settings(args);
+    let mut files = TaskFiles {
+        task: task_name(txy_path),
+        txy: txy_path.to_path_buf(),
+        ..Default::default()
+    };
+    let shared;
+    let estimate = match &args.estimate {
+        Some(est) => {
+            let e = Estimate::read_json(est)?;
+            files.estimate = Some(est.clone());
+            // The model is needed for its palate only.
+            shared = load_shared(args, false)?;
+            e
+        }
+        None => {
+            let wav = match &args.wav {
+                Some(w) => w.clone(),
+                None => matching_wav(txy_path).ok_or_else(|| {
+                    Error::InvalidArgument(format!(
+                        "{}: no matching wav ({} not found); give --wav FILE or --estimate \
+                         RESULT.json",
+                        txy_path.display(),
+                        txy_path.with_extension("wav").display()
+                    ))
+                })?,
+            };
+            files.audio_duration_s = Some(probe(&wav, &settings)?);
+            files.wav = Some(wav.clone());
+            shared = load_shared(args, true)?;
+            invert_wav(&shared, &wav, &settings)?
+        }
+    };
+    let ev = evaluate(
+        &files,
+        &estimate,
+        &measured,
+        anatomy.inputs(&shared),
+        &EvalSettings::default(),
+    )?;
+    for w in &ev.warnings {
+        eprintln!("warning: {w}");
+    }
+    if let Some(path) = &args.out {
+        super::write_json(path, &ev)?;
+    }
+    if let Some(path) = &args.svg {
+        vtinv::io::write_bytes_atomic(path, picture(&ev).as_bytes())?;
+    }
+    print_task(&ev);
+    Ok(())
+}
+
+fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(), Error> {
+    if args.estimate.is_some() || args.wav.is_some() || args.svg.is_some() {
+        return Err(Error::InvalidArgument(
+            "--estimate, --wav and --svg go with --txy (one task), not --dir".into(),
+        ));
+    }
+    let tasks = folder_tasks(dir)?;
+    let pal = args
+        .pal
+        .clone()
+        .or_else(|| Some(dir.join("PAL.DAT")).filter(|p| p.is_file()));
+    let pha = args.pha.clone().or_else(|| {
+        pal.as_ref()
+            .and(Some(dir.join("PHA.DAT")))
+            .filter(|p| p.is_file())
+    });
+    let anatomy = read_anatomy(pal.as_deref(), pha.as_deref())?;
+    if anatomy.pal.is_none() {
+        eprintln!(
+            "warning: {}: no PAL.DAT, scoring in the model frame without speaker alignment",
+            dir.display()
+        );
+    }
+    let settings = analysis_settings(args);
+    // Read and check every task's files first.
+    let mut inputs: Vec<(TaskFiles, Txy)> = Vec::with_capacity(tasks.len());
+    for t in &tasks {
+        let measured = read_txy(&t.txy)?;
+        let files = TaskFiles {
+            task: t.name.clone(),
+            txy: t.txy.clone(),
+            wav: Some(t.wav.clone()),
+            estimate: None,
+            audio_duration_s: Some(probe(&t.wav, &settings)?),
+        };
+        inputs.push((files, measured));
+    }
+    let shared = load_shared(args, true)?;
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let n = inputs.len();
+    let evals: Vec<Evaluation> = inputs
+        .par_iter()
+        .map(|(files, measured)| -> Result<Evaluation, Error> {
+            let wav = files.wav.as_ref().expect("folder tasks have a wav");
+            let est = invert_wav(&shared, wav, &settings)
+                .map_err(|e| Error::InvalidArgument(format!("{}: {e}", files.task)))?;
+            let ev = evaluate(
+                files,
+                &est,
+                measured,
+                anatomy.inputs(&shared),
+                &EvalSettings::default(),
+            )?;
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            if !args.quiet {
+                eprintln!("  [{k}/{n}] {}", files.task);
+            }
+            Ok(ev)
+        })
+        .collect::<Result<_, _>>()?;
+    for ev in &evals {
+        for w in &ev.warnings {
+            eprintln!("warning: {w}");
+        }
+    }
+    if let Some(path) = &args.out_csv {
+        let rows: Vec<(&str, &vtinv::eval::ScoreReport)> =
+            evals.iter().map(|e| (e.task.as_str(), &e.scores)).collect();
+        vtinv::io::write_bytes_atomic(path, format_csv(&rows).as_bytes())?;
+    }
+    if let Some(path) = &args.out {
+        super::write_json(path, &evals)?;
+    }
+    print_summary(dir, &evals);
+    Ok(())
+}
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |v| format!("{v:.digits$}"))
+}
+
+fn print_task(ev: &Evaluation) {
+    println!(
+        "{}: {} frames scored against {}",
+        ev.task, ev.scores.frames_total, ev.txy
+    );
+    match &ev.alignment {
+        Some(a) => println!(
+            "  alignment (palate): scale {:.3}, rotation {:.2} deg, translation ({:.2}, {:.2}) mm, \
+             palate residual rms {:.2} mm",
+            a.scale, a.rotation_deg, a.translation_mm[0], a.translation_mm[1], a.fit.rms_residual_mm
+        ),
+        None => println!("  no alignment (no PAL.DAT): model frame"),
+    }
+    println!("  pellet  frames  rmse_x  rmse_y  r_x     r_y     mean_dist (mm)");
+    for p in &ev.scores.pellets {
+        println!(
+            "  {:<6}  {:>6}  {:>6.2}  {:>6.2}  {:>6}  {:>6}  {:>6.2}",
+            p.pellet.name(),
+            p.frames,
+            p.x.rmse_mm,
+            p.y.rmse_mm,
+            fmt_opt(p.x.r, 3),
+            fmt_opt(p.y.r, 3),
+            p.mean_distance_mm
+        );
+    }
+    if let Some(d) = &ev.outline_distances {
+        for o in d {
+            println!(
+                "  {} to tongue outline: mean {:.2} mm, rms {:.2} mm ({} frames)",
+                o.pellet.name(),
+                o.mean_mm,
+                o.rms_mm,
+                o.frames
+            );
+        }
+    }
+    println!(
+        "  T1-T4: mean r {}, mean RMSE {} mm",
+        fmt_opt(ev.scores.tongue_mean_r, 3),
+        fmt_opt(ev.scores.tongue_mean_rmse_mm, 2)
+    );
+}
+
+fn print_summary(dir: &Path, evals: &[Evaluation]) {
+    println!("{}: {} tasks", dir.display(), evals.len());
+    println!("  task        T1-T4 mean r   mean RMSE (mm)");
+    for e in evals {
+        println!(
+            "  {:<10}  {:>12}   {:>14}",
+            e.task,
+            fmt_opt(e.scores.tongue_mean_r, 3),
+            fmt_opt(e.scores.tongue_mean_rmse_mm, 2)
+        );
+    }
+    let mean = |f: &dyn Fn(&Evaluation) -> Option<f64>| {
+        let v: Vec<f64> = evals.iter().filter_map(f).collect();
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    };
+    println!(
+        "  over tasks, T1-T4: mean r {}, mean RMSE {} mm",
+        fmt_opt(mean(&|e| e.scores.tongue_mean_r), 3),
+        fmt_opt(mean(&|e| e.scores.tongue_mean_rmse_mm), 2)
+    );
+}
+
+/// Measured (dots) and estimated (lines) x and y of every pellet over time, mm.
+fn picture(ev: &Evaluation) -> String {
+    let m = &ev.measured;
+    let pellets: Vec<Pellet> = Pellet::ALL
+        .into_iter()
+        .filter(|p| {
+            m.frames.iter().any(|f| f[p.index()].is_some())
+                || ev.aligned.iter().any(|t| t.pellet == *p)
+        })
+        .collect();
+    let (row_h, top0, left, width) = (150.0, 50.0, 70.0, 520.0);
+    let height = top0 + row_h * pellets.len().max(1) as f64 + 20.0;
+    let mut svg = Svg::new(2.0 * (left + width) + 40.0, height);
+    let t0 = m.times_s.first().copied().unwrap_or(0.0);
+    let t1 = m.times_s.last().copied().unwrap_or(1.0).max(t0 + 0.01);
+    svg.text(
+        left,
+        20.0,
+        14.0,
+        &format!(
+            "{}: measured (dots) and estimated (lines) pellets{}",
+            ev.task,
+            if ev.alignment.is_some() {
+                ", aligned on the palate"
+            } else {
+                ""
+            }
+        ),
+    );
+    for (row, &p) in pellets.iter().enumerate() {
+        let est = ev.aligned.iter().find(|t| t.pellet == p);
+        for dim in 0..2 {
+            let meas: Vec<(f64, f64)> = m
+                .times_s
+                .iter()
+                .zip(&m.frames)
+                .filter_map(|(t, f)| f[p.index()].map(|q| (*t, 10.0 * q[dim])))
+                .collect();
+            let line: Vec<(f64, f64)> = est.map_or(Vec::new(), |e| {
+                e.times_s
+                    .iter()
+                    .zip(&e.points)
+                    .filter(|(t, _)| **t >= t0 && **t <= t1)
+                    .map(|(t, q)| (*t, q.map_or(f64::NAN, |q| 10.0 * q[dim])))
+                    .collect()
+            });
+            let vals = meas
+                .iter()
+                .chain(&line)
+                .map(|v| v.1)
+                .filter(|v| v.is_finite());
+            let (lo, hi) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+            let (lo, hi) = if lo.is_finite() {
+                let pad = ((hi - lo) * 0.1).max(1.0);
+                (lo - pad, hi + pad)
+            } else {
+                (-1.0, 1.0)
+            };
+            let panel = Panel {
+                left: left + dim as f64 * (left + width + 20.0),
+                top: top0 + row as f64 * row_h + 10.0,
+                width,
+                height: row_h - 60.0,
+                x_min: t0,
+                x_max: t1,
+                y_min: lo,
+                y_max: hi,
+            };
+            svg.axes(
+                &panel,
+                "time (s)",
+                "mm",
+                &format!("{} {}", p.name(), if dim == 0 { "x" } else { "y" }),
+            );
+            for &(t, v) in &meas {
+                svg.circle(&panel, t, v, 1.5, "#888");
+            }
+            if line.len() > 1 {
+                svg.polyline(&panel, &line, "#d62728", 1.5);
+            }
+        }
+    }
+    svg.finish()
+}

@@ -1,0 +1,500 @@
+//! Evaluating one inversion against one XRMB task (the library side of `vtinv eval`).
+//!
+//! ## What is fitted on what
+//! - **Speaker alignment** (when a `PAL.DAT` is given): the similarity (scale, rotation,
+//!   translation) from vtinv's speaker frame to the recorded one is fitted by
+//!   [`align_palate`] on the **palate only**: the model palate is the front part of the
+//!   speaker's midsagittal hard shell (`model.body.walls[1]`, cm, incisor frame), from the
+//!   incisors back to where the shell turns down into the pharynx ([`split_midsagittal_wall`]),
+//!   against the recorded `PAL.DAT` outline. With a `PHA.DAT` its two points are added as
+//!   correspondences to the model's posterior pharyngeal wall (the rest of the shell). **No
+//!   pellet data is used**, so the transform is not fitted on what is scored. The estimate
+//!   (model frame) is then mapped into the recorded frame with this transform before scoring.
+//!   Without `PAL.DAT` the estimate is scored in the model frame as is (vtinv's frame is the
+//!   XRMB one: origin at the upper incisor tip, x anterior along the occlusal plane, y up).
+//! - **Nothing else is fitted**: no affine correction of the tongue region, no time offset.
+//!   Estimates are resampled linearly to the XRMB frame times ([`mod@super::score`]) and
+//!   only the frames where both exist are scored (so different durations score the overlap).
+//!
+//! ## Figures
+//! Per pellet and dimension RMSE (mm), bias (mm) and Pearson r; per pellet the RMS Euclidean
+//! error and mean Euclidean distance ([`ScoreReport`]). When the estimate carries tongue
+//! outlines (an inversion run in-process: the midsagittal tongue surface of each static frame)
+//! the distance of the measured T1-T4 to the estimated outline is reported too
+//! ([`outline_distances`]); an `invert --out` JSON has no outlines, so that figure is then left
+//! out with a note.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::align::{align_palate, AlignSettings, Alignment};
+use super::score::{outline_distances, score, OutlineScore, ScoreReport, ScoreSettings};
+use super::xrmb::{Pellet, PelletTrack, Point, Txy};
+use super::EvalError;
+use crate::inverse::Inversion;
+use crate::model::mesh::{tongue_node, RAYS, RINGS};
+use crate::model::Model;
+
+/// Ends of the audio (or estimate) and of the `.txy` may differ by this much without a
+/// warning, s.
+pub const DURATION_TOLERANCE_S: f64 = 0.05;
+
+/// An estimate to score, in the **model frame** (cm, s).
+#[derive(Debug, Clone, Default)]
+pub struct Estimate {
+    /// One track per pellet the estimate has (T1-T4, MNI, MNM, UL, LL when present).
+    pub tracks: Vec<PelletTrack>,
+    /// Tongue outlines (midsagittal upper surface, cm) at increasing times, when known.
+    pub outlines: Option<(Vec<f64>, Vec<Vec<Point>>)>,
+}
+
+fn tracks_from_points(
+    times: &[f64],
+    points: &[Option<&BTreeMap<String, [f64; 2]>>],
+) -> Vec<PelletTrack> {
+    Pellet::ALL
+        .iter()
+        .filter(|p| {
+            points
+                .iter()
+                .any(|m| m.is_some_and(|m| m.contains_key(p.name())))
+        })
+        .map(|&p| PelletTrack {
+            pellet: p,
+            times_s: times.to_vec(),
+            points: points
+                .iter()
+                .map(|m| {
+                    m.and_then(|m| m.get(p.name()))
+                        .map(|v| [v[0] / 10.0, v[1] / 10.0])
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+/// The midsagittal upper tongue surface (cm) of a configuration: the outer ring of the
+/// midsagittal plane, one node per ray.
+pub fn tongue_outline(x: &[crate::model::V3]) -> Vec<Point> {
+    (0..RAYS)
+        .map(|ray| {
+            let p = x[tongue_node(1, ray, RINGS - 1)];
+            [p.x, p.y]
+        })
+        .collect()
+}
+
+impl Estimate {
+    /// The points of an inversion run in-process (`frames[i].points_mm`, mm → cm), with the
+    /// tongue outlines of its static frames.
+    pub fn from_inversion(inv: &Inversion) -> Estimate {
+        let times: Vec<f64> = inv.frames.iter().map(|f| f.time_s).collect();
+        let pts: Vec<Option<&BTreeMap<String, [f64; 2]>>> =
+            inv.frames.iter().map(|f| f.points_mm.as_ref()).collect();
+        let mut ot = Vec::new();
+        let mut ol = Vec::new();
+        for (f, x) in inv.frames.iter().zip(&inv.static_positions) {
+            if let Some(x) = x {
+                if ot.last().is_none_or(|&t| f.time_s > t) {
+                    ot.push(f.time_s);
+                    ol.push(tongue_outline(x));
+                }
+            }
+        }
+        Estimate {
+            tracks: tracks_from_points(&times, &pts),
+            outlines: (!ot.is_empty()).then_some((ot, ol)),
+        }
+    }
+
+    /// Parse an `invert --out` JSON (only `frames[].time_s` and `frames[].points_mm` are
+    /// read); `path` is used in messages.
+    pub fn parse_json(text: &str, path: &Path) -> Result<Estimate, EvalError> {
+        #[derive(Deserialize)]
+        struct File {
+            frames: Vec<Frame>,
+        }
+        #[derive(Deserialize)]
+        struct Frame {
+            time_s: f64,
+            #[serde(default)]
+            points_mm: Option<BTreeMap<String, [f64; 2]>>,
+        }
+        let f: File = serde_json::from_str(text).map_err(|e| {
+            EvalError::Score(format!(
+                "{}: not a `vtinv invert --out` result: {e}",
+                path.display()
+            ))
+        })?;
+        if f.frames.is_empty() {
+            return Err(EvalError::Score(format!(
+                "{}: the inversion has no frames",
+                path.display()
+            )));
+        }
+        let times: Vec<f64> = f.frames.iter().map(|f| f.time_s).collect();
+        if times.iter().any(|t| !t.is_finite()) || times.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(EvalError::Score(format!(
+                "{}: frame times must be finite and increasing",
+                path.display()
+            )));
+        }
+        let pts: Vec<Option<&BTreeMap<String, [f64; 2]>>> =
+            f.frames.iter().map(|f| f.points_mm.as_ref()).collect();
+        let tracks = tracks_from_points(&times, &pts);
+        if tracks.is_empty() {
+            return Err(EvalError::Score(format!(
+                "{}: no frame has articulatory points (nothing was inverted)",
+                path.display()
+            )));
+        }
+        Ok(Estimate {
+            tracks,
+            outlines: None,
+        })
+    }
+
+    /// Read an `invert --out` JSON.
+    pub fn read_json(path: &Path) -> Result<Estimate, EvalError> {
+        Estimate::parse_json(&crate::io::read_text(path)?, path)
+    }
+
+    /// Earliest and latest time of the tracks, s.
+    pub fn span_s(&self) -> Option<[f64; 2]> {
+        let a = self
+            .tracks
+            .iter()
+            .filter_map(|t| t.times_s.first())
+            .cloned()
+            .fold(f64::INFINITY, f64::min);
+        let b = self
+            .tracks
+            .iter()
+            .filter_map(|t| t.times_s.last())
+            .cloned()
+            .fold(f64::NEG_INFINITY, f64::max);
+        (a <= b).then_some([a, b])
+    }
+}
+
+/// Split a midsagittal shell polyline (front to back, then down to the glottis, as
+/// `walls.mid` of a speaker) into the palate (from the front to the last point before the
+/// shell turns down: the first segment going more down than back starts the pharynx) and the
+/// posterior pharyngeal wall (from that point on). Both share the turning point.
+pub fn split_midsagittal_wall(wall: &[Point]) -> (Vec<Point>, Vec<Point>) {
+    let turn = wall.windows(2).position(|w| {
+        let (dx, dy) = (w[1][0] - w[0][0], w[1][1] - w[0][1]);
+        dy < 0.0 && dy.abs() > dx.abs()
+    });
+    match turn {
+        Some(k) => (wall[..=k].to_vec(), wall[k..].to_vec()),
+        None => (wall.to_vec(), Vec::new()),
+    }
+}
+
+/// The model's palate and posterior pharyngeal wall (cm, incisor frame), from the
+/// midsagittal shell `model.body.walls[1]`.
+pub fn model_palate(model: &Model) -> (Vec<Point>, Vec<Point>) {
+    let wall: Vec<Point> = model.body.walls[1]
+        .points
+        .iter()
+        .map(|p| [p.x, p.y])
+        .collect();
+    split_midsagittal_wall(&wall)
+}
+
+/// The recorded speaker's anatomy and the model's, for the alignment.
+#[derive(Debug, Clone, Copy)]
+pub struct PalateInputs<'a> {
+    /// Model palate (cm, model frame), see [`model_palate`].
+    pub model_palate: &'a [Point],
+    /// Model posterior pharyngeal wall (cm, model frame).
+    pub model_pharynx: &'a [Point],
+    /// `PAL.DAT` (cm, recorded frame).
+    pub recorded_palate: &'a [Point],
+    /// `PHA.DAT` (cm, recorded frame), optional.
+    pub recorded_pharynx: Option<&'a [Point; 2]>,
+}
+
+/// Settings of [`evaluate`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct EvalSettings {
+    pub align: AlignSettings,
+    pub score: ScoreSettings,
+}
+
+/// The alignment used, with what it was fitted on.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AlignmentReport {
+    /// In words: what was fitted on what.
+    pub fitted_on: String,
+    pub scale: f64,
+    pub rotation_deg: f64,
+    /// mm.
+    pub translation_mm: [f64; 2],
+    pub fit: Alignment,
+}
+
+/// The result of one task, serialised as the `eval --out` report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Evaluation {
+    pub task: String,
+    pub txy: String,
+    pub wav: Option<String>,
+    pub estimate: Option<String>,
+    /// `None`: no `PAL.DAT`, scored in the model frame.
+    pub alignment: Option<AlignmentReport>,
+    /// What was fitted on what (also when nothing was).
+    pub method: String,
+    pub scores: ScoreReport,
+    /// Distance of the measured T1-T4 to the estimated tongue outline (when known).
+    pub outline_distances: Option<Vec<OutlineScore>>,
+    pub outline_note: Option<String>,
+    /// Problems that did not stop the scoring (e.g. different durations).
+    pub warnings: Vec<String>,
+    /// Frame times of the measured file, s.
+    #[serde(skip)]
+    pub measured: Txy,
+    /// The estimate in the recorded frame (after the alignment), cm.
+    #[serde(skip)]
+    pub aligned: Vec<PelletTrack>,
+}
+
+/// Source files of a task (for the report only).
+#[derive(Debug, Clone, Default)]
+pub struct TaskFiles {
+    pub task: String,
+    pub txy: PathBuf,
+    pub wav: Option<PathBuf>,
+    pub estimate: Option<PathBuf>,
+    /// Duration of the audio, s, when known (checked against the `.txy`).
+    pub audio_duration_s: Option<f64>,
+}
+
+const METHOD: &str = "estimates resampled linearly to the XRMB frame times; frames scored where \
+    both the measured pellet and the estimate exist (missing data and non-overlapping times \
+    skipped); no time offset, no affine correction";
+
+/// Score an estimate (model frame) against a measured `.txy`, aligning the speakers first when
+/// `palate` is given. See the module documentation for what is fitted on what.
+pub fn evaluate(
+    files: &TaskFiles,
+    estimate: &Estimate,
+    measured: &Txy,
+    palate: Option<PalateInputs<'_>>,
+    settings: &EvalSettings,
+) -> Result<Evaluation, EvalError> {
+    let mut warnings = Vec::new();
+    let (alignment, method) = match palate {
+        Some(p) => {
+            let pharynx = match p.recorded_pharynx {
+                Some(pha) if p.model_pharynx.len() >= 2 => Some((p.model_pharynx, &pha[..])),
+                Some(_) => {
+                    warnings.push(
+                        "PHA.DAT ignored: the model shell has no pharyngeal part".to_string(),
+                    );
+                    None
+                }
+                None => None,
+            };
+            let a = align_palate(p.model_palate, p.recorded_palate, pharynx, &settings.align)?;
+            let fitted_on = format!(
+                "similarity (scale, rotation, translation) model -> recorded frame, fitted on \
+                 the model palate ({} points of the midsagittal shell) against PAL.DAT ({} \
+                 points){}; no pellet data used",
+                p.model_palate.len(),
+                p.recorded_palate.len(),
+                if a.used_pharynx {
+                    " and the PHA.DAT points against the model's posterior pharyngeal wall"
+                } else {
+                    ""
+                }
+            );
+            let method = format!("{fitted_on}; {METHOD}");
+            let t = a.transform;
+            (
+                Some(AlignmentReport {
+                    fitted_on,
+                    scale: t.scale,
+                    rotation_deg: t.rotation_deg(),
+                    translation_mm: [10.0 * t.translation[0], 10.0 * t.translation[1]],
+                    fit: a,
+                }),
+                method,
+            )
+        }
+        None => (
+            None,
+            format!("no PAL.DAT: no speaker alignment, scored in the model frame; {METHOD}"),
+        ),
+    };
+    let aligned: Vec<PelletTrack> = estimate
+        .tracks
+        .iter()
+        .map(|t| PelletTrack {
+            pellet: t.pellet,
+            times_s: t.times_s.clone(),
+            points: match &alignment {
+                Some(a) => a.fit.transform.apply_track(&t.points),
+                None => t.points.clone(),
+            },
+        })
+        .collect();
+    // Durations: the audio (or the estimate) against the measured frames.
+    let m_span = match (measured.times_s.first(), measured.times_s.last()) {
+        (Some(&a), Some(&b)) => [a, b],
+        _ => {
+            return Err(EvalError::Score(format!(
+                "{}: no frames",
+                files.txy.display()
+            )))
+        }
+    };
+    let (other, what) = match (files.audio_duration_s, estimate.span_s()) {
+        (Some(d), _) => ([0.0, d], "the audio"),
+        (None, Some(s)) => (s, "the estimate"),
+        (None, None) => ([m_span[0], m_span[1]], "the estimate"),
+    };
+    let end_differs = (other[1] - m_span[1]).abs() > DURATION_TOLERANCE_S;
+    let start_late = other[0] > m_span[0] + DURATION_TOLERANCE_S;
+    if end_differs || start_late {
+        let a = other[0].max(m_span[0]);
+        let b = other[1].min(m_span[1]);
+        warnings.push(format!(
+            "{}: durations differ: {what} spans {:.3}-{:.3} s, {} spans {:.3}-{:.3} s; scoring \
+             the overlap {:.3}-{:.3} s",
+            files.task,
+            other[0],
+            other[1],
+            files.txy.display(),
+            m_span[0],
+            m_span[1],
+            a,
+            b.max(a)
+        ));
+    }
+    let scores = score(&aligned, measured, &settings.score)?;
+    let (outline_distances_mm, outline_note) = match &estimate.outlines {
+        Some((times, outlines)) => {
+            let outlines: Vec<Vec<Point>> = match &alignment {
+                Some(a) => outlines
+                    .iter()
+                    .map(|o| a.fit.transform.apply_all(o))
+                    .collect(),
+                None => outlines.clone(),
+            };
+            let d =
+                outline_distances(measured, &Pellet::TONGUE, times, &outlines, &settings.score)?;
+            (
+                Some(d),
+                Some(
+                    "T1-T4 to the estimated midsagittal tongue surface of the static frames \
+                     (interpolated between them), mm"
+                        .to_string(),
+                ),
+            )
+        }
+        None => (
+            None,
+            Some(
+                "no pellet-to-outline distance: the estimate has no tongue outline (an \
+                 `invert --out` JSON holds points only)"
+                    .to_string(),
+            ),
+        ),
+    };
+    Ok(Evaluation {
+        task: files.task.clone(),
+        txy: files.txy.display().to_string(),
+        wav: files.wav.as_ref().map(|p| p.display().to_string()),
+        estimate: files.estimate.as_ref().map(|p| p.display().to_string()),
+        alignment,
+        method,
+        scores,
+        outline_distances: outline_distances_mm,
+        outline_note,
+        warnings,
+        measured: measured.clone(),
+        aligned,
+    })
+}
+
+/// A task of a speaker folder: `NAME.txy` with its `NAME.wav`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FolderTask {
+    pub name: String,
+    pub txy: PathBuf,
+    pub wav: PathBuf,
+}
+
+/// The tasks of a speaker folder: every `*.txy` (sorted by name) with the `.wav` of the same
+/// name (`.wav` or `.WAV`). A `.txy` without its `.wav` is an error naming every such file;
+/// so is a folder without `.txy` files.
+pub fn folder_tasks(dir: &Path) -> Result<Vec<FolderTask>, EvalError> {
+    let io = |e: std::io::Error| EvalError::Io(crate::io::IoError::read(dir, e));
+    let mut txys: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(io)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && p.extension().is_some_and(|e| e.eq_ignore_ascii_case("txy")))
+        .collect();
+    txys.sort();
+    if txys.is_empty() {
+        return Err(EvalError::Score(format!(
+            "{}: no .txy files in the folder",
+            dir.display()
+        )));
+    }
+    let mut tasks = Vec::new();
+    let mut orphans = Vec::new();
+    for txy in txys {
+        let name = txy
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        match matching_wav(&txy) {
+            Some(wav) => tasks.push(FolderTask { name, txy, wav }),
+            None => orphans.push(txy.display().to_string()),
+        }
+    }
+    if !orphans.is_empty() {
+        return Err(EvalError::Score(format!(
+            "no matching wav for {} (expected the same name with .wav)",
+            orphans.join(", ")
+        )));
+    }
+    Ok(tasks)
+}
+
+/// The `.wav` (or `.WAV`) next to a `.txy`, if it exists.
+pub fn matching_wav(txy: &Path) -> Option<PathBuf> {
+    ["wav", "WAV"]
+        .iter()
+        .map(|e| txy.with_extension(e))
+        .find(|p| p.is_file())
+}
+
+/// The CSV table of `eval --dir`: `task,pellet,dim,rmse_mm,r,n_frames`, one row per task,
+/// scored pellet and dimension (x, y) in the order given; r empty when undefined.
+pub fn format_csv(reports: &[(&str, &ScoreReport)]) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::from("task,pellet,dim,rmse_mm,r,n_frames\n");
+    for (task, rep) in reports {
+        for p in &rep.pellets {
+            for (dim, d) in [("x", &p.x), ("y", &p.y)] {
+                let _ = writeln!(
+                    s,
+                    "{},{},{},{:.4},{},{}",
+                    task,
+                    p.pellet.name(),
+                    dim,
+                    d.rmse_mm,
+                    d.r.map_or(String::new(), |r| format!("{r:.4}")),
+                    p.frames
+                );
+            }
+        }
+    }
+    s
+}

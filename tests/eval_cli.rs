@@ -1,0 +1,601 @@
+//! `vtinv eval` end to end on a synthetic speaker folder: the model's own articulation and
+//! audio as ground truth, written in XRMB format for a speaker scaled, rotated and shifted
+//! against vtinv's (so the palate alignment has something to recover), with missing data.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use common::vtinv;
+use vtinv::codebook::ModelForward;
+use vtinv::control::TargetSequence;
+use vtinv::eval::align::resample_polyline;
+use vtinv::eval::{model_palate, write_fixture, FixtureOptions, Pellet, PelletTrack, Similarity};
+use vtinv::inverse::groundtruth::{declining_f0, generate};
+use vtinv::model::Speaker;
+
+/// The recorded speaker relative to vtinv's: 6 % larger, rotated 4 degrees, shifted.
+const SPEAKER: Similarity = Similarity {
+    scale: 1.06,
+    rotation_rad: 4.0 * std::f64::consts::PI / 180.0,
+    translation: [0.15, -0.1],
+};
+
+/// Tasks: (name, phones at times, hold); 0.4 s each.
+const TASKS: [(&str, [(f64, &str); 2]); 3] = [
+    ("tp001", [(0.0, "a"), (0.2, "i")]),
+    ("tp002", [(0.0, "i"), (0.2, "o")]),
+    ("tp003", [(0.0, "e"), (0.2, "a")]),
+];
+
+/// Generous bounds on the inversion's figures, mm: T1-T4 mean RMSE per dimension and the
+/// worst single pellet dimension. Measured on these tasks (2026-12-13): T1-T4 mean RMSE
+/// 2.2-3.2 mm with the inversion of the latest run, 3.7-5.1 mm with an earlier state that day
+/// (worst pellet dimension 10.2 mm, MNI y).
+const MAX_TONGUE_MEAN_RMSE_MM: f64 = 6.0;
+const MAX_PELLET_RMSE_MM: f64 = 12.0;
+
+struct Fixture {
+    dir: PathBuf,
+    /// Audio of tp001 (for the duration-mismatch case).
+    samples: Vec<f32>,
+    rate: u32,
+    /// True points of tp001 in the model frame (mm), every 5 ms, as an `invert --out` JSON.
+    truth_json: String,
+}
+
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("vtinv-evalcli-{}", std::process::id()));
+        let spk = dir.join("speaker");
+        std::fs::create_dir_all(&spk).unwrap();
+        let forward = ModelForward::default_male().unwrap();
+        let speaker = Speaker::default_male();
+        let (palate, pharynx) = model_palate(&forward.model);
+        // A "tracing" of the palate (15 points) and two pharyngeal wall points, recorded frame.
+        let pal = SPEAKER.apply_all(&resample_polyline(&palate, 15));
+        let ph = resample_polyline(&pharynx, 4);
+        let pha = [SPEAKER.apply(ph[1]), SPEAKER.apply(ph[2])];
+        let mut first = None;
+        for (k, (name, phones)) in TASKS.iter().enumerate() {
+            let seq = TargetSequence::from_phones(phones, 0.2, &speaker).unwrap();
+            let gt = generate(&forward, &seq, &declining_f0(120.0), 22050).unwrap();
+            let end = gt.frames.last().unwrap().time_s;
+            let times: Vec<f64> = (0..).map(|i| i as f64 * 0.002).take_while(|t| *t <= end).collect();
+            let pts: Vec<_> = times.iter().map(|&t| gt.points_mm_at(&forward, t)).collect();
+            let tracks: Vec<PelletTrack> = Pellet::ALL
+                .iter()
+                .filter(|p| pts[0].contains_key(p.name()))
+                .map(|&p| PelletTrack {
+                    pellet: p,
+                    times_s: times.clone(),
+                    points: pts
+                        .iter()
+                        .map(|m| {
+                            let v = m[p.name()];
+                            Some(SPEAKER.apply([v[0] / 10.0, v[1] / 10.0]))
+                        })
+                        .collect(),
+                })
+                .collect();
+            let opts = FixtureOptions {
+                name: name.to_string(),
+                leading_missing: 2,
+                trailing_missing: 1,
+                dropout_probability: 0.04,
+                seed: k as u64 + 7,
+                ..Default::default()
+            };
+            write_fixture(&spk, &tracks, &pal, Some(&pha), &opts).unwrap();
+            vtinv::acoustics::write_wav(&spk.join(format!("{name}.wav")), &gt.samples, 22050)
+                .unwrap();
+            if first.is_none() {
+                let frames: Vec<serde_json::Value> = (0..)
+                    .map(|i| i as f64 * 0.005)
+                    .take_while(|t| *t <= end)
+                    .map(|t| serde_json::json!({"time_s": t, "points_mm": gt.points_mm_at(&forward, t)}))
+                    .collect();
+                let truth = serde_json::json!({ "frames": frames }).to_string();
+                first = Some((gt.samples.clone(), gt.sample_rate_hz, truth));
+            }
+        }
+        let (samples, rate, truth_json) = first.unwrap();
+        Fixture { dir, samples, rate, truth_json }
+    })
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn work_dir(name: &str) -> PathBuf {
+    let d = fixture().dir.join(name);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn speaker_file(name: &str) -> PathBuf {
+    fixture().dir.join("speaker").join(name)
+}
+
+fn run_ok(args: &[&str]) -> (String, String) {
+    let o = vtinv(args);
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    );
+    assert!(o.status.success(), "{args:?}: {err}");
+    (out, err)
+}
+
+/// Per-pellet figures of a report: (pellet, rmse_x, rmse_y, r_x, r_y, frames).
+fn pellets(report: &serde_json::Value) -> Vec<(String, f64, f64, Option<f64>, Option<f64>, u64)> {
+    report["scores"]["pellets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            (
+                p["pellet"].as_str().unwrap().to_string(),
+                p["x"]["rmse_mm"].as_f64().unwrap(),
+                p["y"]["rmse_mm"].as_f64().unwrap(),
+                p["x"]["r"].as_f64(),
+                p["y"]["r"].as_f64(),
+                p["frames"].as_u64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn model_palate_is_the_front_of_the_shell() {
+    let forward = ModelForward::default_male().unwrap();
+    let (palate, pharynx) = model_palate(&forward.model);
+    assert!(
+        palate.len() >= 5 && pharynx.len() >= 3,
+        "{palate:?} / {pharynx:?}"
+    );
+    assert_eq!(palate.last(), pharynx.first());
+    // Palate: from the incisors back and up; pharynx: down.
+    assert!(palate[0][0] > -0.5 && palate.last().unwrap()[0] < -5.0);
+    assert!(palate.iter().all(|p| p[1] > -0.5));
+    assert!(pharynx.last().unwrap()[1] < -5.0);
+}
+
+#[test]
+fn one_task_with_wav_then_the_same_inversion_as_estimate() {
+    let f = fixture();
+    let w = work_dir("one");
+    let (txy, wav, pal, pha) = (
+        speaker_file("tp001.txy"),
+        speaker_file("tp001.wav"),
+        speaker_file("PAL.DAT"),
+        speaker_file("PHA.DAT"),
+    );
+    let (out, svg) = (w.join("report.json"), w.join("fig.svg"));
+    let t0 = std::time::Instant::now();
+    let (stdout, _) = run_ok(&[
+        "eval",
+        "--txy",
+        s(&txy),
+        "--wav",
+        s(&wav),
+        "--pal",
+        s(&pal),
+        "--pha",
+        s(&pha),
+        "--out",
+        s(&out),
+        "--svg",
+        s(&svg),
+        "--quiet",
+    ]);
+    eprintln!("eval --wav: {:.1} s", t0.elapsed().as_secs_f64());
+    println!("{stdout}");
+    assert!(
+        stdout.contains("T1-T4: mean r") && stdout.contains("alignment (palate)"),
+        "{stdout}"
+    );
+    let r = json(&out);
+    // The alignment recovers the speaker transform (it is fitted on the palate only).
+    let a = &r["alignment"];
+    assert!(
+        (a["scale"].as_f64().unwrap() - SPEAKER.scale).abs() < 0.01,
+        "{a}"
+    );
+    assert!(
+        (a["rotation_deg"].as_f64().unwrap() - 4.0).abs() < 0.5,
+        "{a}"
+    );
+    assert!(a["fit"]["rms_residual_mm"].as_f64().unwrap() < 0.3, "{a}");
+    assert!(a["fitted_on"].as_str().unwrap().contains("PAL.DAT"));
+    assert!(r["method"]
+        .as_str()
+        .unwrap()
+        .contains("no pellet data used"));
+    assert_eq!(
+        r["warnings"].as_array().unwrap().len(),
+        0,
+        "{}",
+        r["warnings"]
+    );
+    let ps = pellets(&r);
+    let names: Vec<&str> = ps.iter().map(|p| p.0.as_str()).collect();
+    assert_eq!(names, ["T1", "T2", "T3", "T4", "MNI", "MNM"]);
+    // UL and LL are not in the fixture: estimated but not scorable.
+    let skipped: Vec<&str> = r["scores"]["skipped"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(skipped, ["UL", "LL"]);
+    let frames_total = r["scores"]["frames_total"].as_u64().unwrap();
+    for (name, rx, ry, _, _, n) in &ps {
+        assert!(rx.is_finite() && ry.is_finite(), "{name}");
+        assert!(
+            *rx < MAX_PELLET_RMSE_MM && *ry < MAX_PELLET_RMSE_MM,
+            "{name}: {rx} {ry} mm"
+        );
+        // Missing frames (2 leading, 1 trailing, ~4 % dropouts) are not scored.
+        assert!(
+            *n + 3 <= frames_total && *n > frames_total / 2,
+            "{name}: {n}/{frames_total}"
+        );
+    }
+    let tongue_rmse = r["scores"]["tongue_mean_rmse_mm"].as_f64().unwrap();
+    let tongue_r = r["scores"]["tongue_mean_r"].as_f64();
+    eprintln!("tp001 aligned: T1-T4 mean RMSE {tongue_rmse:.2} mm, mean r {tongue_r:?}");
+    assert!(tongue_rmse < MAX_TONGUE_MEAN_RMSE_MM, "{tongue_rmse} mm");
+    // Outline distances come with an in-process inversion.
+    let od = r["outline_distances"].as_array().unwrap();
+    assert_eq!(od.len(), 4, "{od:?}");
+    for o in od {
+        let m = o["mean_mm"].as_f64().unwrap();
+        assert!(m.is_finite() && m < 15.0, "{o}");
+    }
+    let pic = std::fs::read_to_string(&svg).unwrap();
+    assert!(pic.starts_with("<svg") && pic.contains("T3 y") && pic.contains("<circle"));
+    assert!(pic.matches("<polyline").count() >= 12);
+
+    // The same inversion through `invert --out`, scored with --estimate: identical figures.
+    let est = w.join("est.json");
+    run_ok(&["invert", s(&wav), "--out", s(&est), "--quiet"]);
+    let out2 = w.join("report2.json");
+    run_ok(&[
+        "eval",
+        "--txy",
+        s(&txy),
+        "--estimate",
+        s(&est),
+        "--pal",
+        s(&pal),
+        "--pha",
+        s(&pha),
+        "--out",
+        s(&out2),
+        "--quiet",
+    ]);
+    let r2 = json(&out2);
+    let ps2 = pellets(&r2);
+    assert_eq!(ps.len(), ps2.len());
+    for (p, q) in ps.iter().zip(&ps2) {
+        assert_eq!(p.0, q.0);
+        assert_eq!(p.5, q.5);
+        assert!(
+            (p.1 - q.1).abs() < 1e-9 && (p.2 - q.2).abs() < 1e-9,
+            "{p:?} vs {q:?}"
+        );
+    }
+    assert!(r2["outline_distances"].is_null());
+    assert!(r2["outline_note"]
+        .as_str()
+        .unwrap()
+        .contains("no pellet-to-outline"));
+    let _ = f;
+}
+
+#[test]
+fn the_true_trajectory_scores_near_zero_once_the_speakers_are_aligned() {
+    let f = fixture();
+    let w = work_dir("truth");
+    let est = w.join("truth.json");
+    std::fs::write(&est, &f.truth_json).unwrap();
+    let txy = speaker_file("tp001.txy");
+    let pal = speaker_file("PAL.DAT");
+    let (aligned, unaligned) = (w.join("aligned.json"), w.join("unaligned.json"));
+    run_ok(&[
+        "eval",
+        "--txy",
+        s(&txy),
+        "--estimate",
+        s(&est),
+        "--pal",
+        s(&pal),
+        "--pha",
+        s(&speaker_file("PHA.DAT")),
+        "--out",
+        s(&aligned),
+        "--quiet",
+    ]);
+    run_ok(&[
+        "eval",
+        "--txy",
+        s(&txy),
+        "--estimate",
+        s(&est),
+        "--out",
+        s(&unaligned),
+        "--quiet",
+    ]);
+    let (a, u) = (json(&aligned), json(&unaligned));
+    let pa = pellets(&a);
+    assert_eq!(pa.len(), 6);
+    for (name, rx, ry, r_x, r_y, _) in &pa {
+        // Left: µm rounding, linear interpolation of 5 ms samples, the fitted transform.
+        assert!(*rx < 0.25 && *ry < 0.25, "{name}: {rx} {ry} mm");
+        for r in [r_x, r_y].into_iter().flatten() {
+            assert!(*r > 0.99, "{name}: r {r}");
+        }
+    }
+    let ta = a["scores"]["tongue_mean_rmse_mm"].as_f64().unwrap();
+    let tu = u["scores"]["tongue_mean_rmse_mm"].as_f64().unwrap();
+    eprintln!("true trajectory: T1-T4 mean RMSE aligned {ta:.3} mm, unaligned {tu:.2} mm");
+    // The recorded speaker is 6 % larger, rotated by 4 degrees and shifted.
+    assert!(
+        tu > 2.0 && tu > 10.0 * ta,
+        "aligned {ta} mm, unaligned {tu} mm"
+    );
+}
+
+#[test]
+fn speaker_folder_gives_a_table_with_every_task() {
+    let w = work_dir("dir");
+    let (csv, out) = (w.join("table.csv"), w.join("all.json"));
+    let dir = fixture().dir.join("speaker");
+    let t0 = std::time::Instant::now();
+    let (stdout, _) = run_ok(&[
+        "eval",
+        "--dir",
+        s(&dir),
+        "--out-csv",
+        s(&csv),
+        "--out",
+        s(&out),
+        "--quiet",
+    ]);
+    eprintln!("eval --dir: {:.1} s", t0.elapsed().as_secs_f64());
+    println!("{stdout}");
+    assert!(
+        stdout.contains("3 tasks") && stdout.contains("over tasks, T1-T4: mean r"),
+        "{stdout}"
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("task,pellet,dim,rmse_mm,r,n_frames"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    // 3 tasks x 6 scored pellets (T1-T4, MNI, MNM) x 2 dimensions, in task order.
+    assert_eq!(rows.len(), 36, "{text}");
+    for (i, (name, _)) in TASKS.iter().enumerate() {
+        let task_rows = &rows[12 * i..12 * (i + 1)];
+        assert!(
+            task_rows.iter().all(|r| r[0] == *name && r.len() == 6),
+            "{text}"
+        );
+        for r in task_rows {
+            let rmse: f64 = r[3].parse().unwrap();
+            assert!(rmse.is_finite() && rmse < MAX_PELLET_RMSE_MM, "{r:?}");
+            let n: usize = r[5].parse().unwrap();
+            assert!(n > 20, "{r:?}");
+            if !r[4].is_empty() {
+                let v: f64 = r[4].parse().unwrap();
+                assert!((-1.0..=1.0).contains(&v));
+            }
+        }
+    }
+    let all = json(&out);
+    let all = all.as_array().unwrap();
+    assert_eq!(all.len(), 3);
+    for (e, (name, _)) in all.iter().zip(TASKS.iter()) {
+        assert_eq!(e["task"], *name);
+        assert!(
+            e["alignment"]["scale"].is_f64(),
+            "PAL.DAT of the folder is used"
+        );
+        let t = e["scores"]["tongue_mean_rmse_mm"].as_f64().unwrap();
+        eprintln!(
+            "{name}: T1-T4 mean RMSE {t:.2} mm, mean r {:?}",
+            e["scores"]["tongue_mean_r"].as_f64()
+        );
+        assert!(t < MAX_TONGUE_MEAN_RMSE_MM, "{name}: {t} mm");
+    }
+}
+
+fn assert_fails_cleanly(args: &[&str], outs: &[&Path], expect: &str) {
+    for o in outs {
+        let _ = std::fs::remove_file(o);
+    }
+    let o = vtinv(args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    assert!(
+        err.starts_with("error:") && err.contains(expect),
+        "{args:?}: {err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    for o in outs {
+        assert!(!o.exists(), "{args:?} left {o:?} behind");
+    }
+}
+
+#[test]
+fn bad_input_exits_2_without_output() {
+    let w = work_dir("bad");
+    let (out, svg, csv) = (w.join("r.json"), w.join("f.svg"), w.join("t.csv"));
+    let outs = [out.as_path(), svg.as_path(), csv.as_path()];
+    let (txy, wav, pal) = (
+        speaker_file("tp001.txy"),
+        speaker_file("tp001.wav"),
+        speaker_file("PAL.DAT"),
+    );
+    let base = |extra: &[&'static str]| -> Vec<String> {
+        let mut v: Vec<String> = ["eval", "--out", s(&out), "--svg", s(&svg)]
+            .iter()
+            .map(|x| x.to_string())
+            .collect();
+        v.extend(extra.iter().map(|x| x.to_string()));
+        v
+    };
+    let run = |v: Vec<String>, expect: &str| {
+        let a: Vec<&str> = v.iter().map(|x| x.as_str()).collect();
+        assert_fails_cleanly(&a, &outs, expect);
+    };
+    // A .txy without its wav: alone, and in a speaker folder.
+    let lonely_dir = w.join("lonely");
+    std::fs::create_dir_all(&lonely_dir).unwrap();
+    let lonely = lonely_dir.join("tp009.txy");
+    std::fs::copy(&txy, &lonely).unwrap();
+    let mut v = base(&[]);
+    v.extend(["--txy".into(), s(&lonely).into()]);
+    run(v, "no matching wav");
+    assert_fails_cleanly(
+        &["eval", "--dir", s(&lonely_dir), "--out-csv", s(&csv)],
+        &outs,
+        "no matching wav for",
+    );
+    let empty_dir = w.join("empty");
+    std::fs::create_dir_all(&empty_dir).unwrap();
+    assert_fails_cleanly(
+        &["eval", "--dir", s(&empty_dir), "--out-csv", s(&csv)],
+        &outs,
+        "no .txy",
+    );
+    // Missing files.
+    let nope = w.join("nope.txy");
+    let mut v = base(&[]);
+    v.extend([
+        "--txy".into(),
+        s(&nope).into(),
+        "--wav".into(),
+        s(&wav).into(),
+    ]);
+    run(v, "nope.txy");
+    let nowav = w.join("nope.wav");
+    let mut v = base(&[]);
+    v.extend([
+        "--txy".into(),
+        s(&txy).into(),
+        "--wav".into(),
+        s(&nowav).into(),
+    ]);
+    run(v, "nope.wav");
+    let nopal = w.join("NOPE.DAT");
+    let mut v = base(&[]);
+    v.extend([
+        "--txy".into(),
+        s(&txy).into(),
+        "--wav".into(),
+        s(&wav).into(),
+        "--pal".into(),
+        s(&nopal).into(),
+    ]);
+    run(v, "NOPE.DAT");
+    // A PAL.DAT with 2 points.
+    let pal2 = w.join("PAL2.DAT");
+    std::fs::write(&pal2, "-5000 10000\n-20000 15000\n").unwrap();
+    let mut v = base(&[]);
+    v.extend([
+        "--txy".into(),
+        s(&txy).into(),
+        "--wav".into(),
+        s(&wav).into(),
+        "--pal".into(),
+        s(&pal2).into(),
+    ]);
+    run(v, "at least 3");
+    // A malformed .txy: 16 columns on line 3.
+    let text = std::fs::read_to_string(&txy).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let cut = lines[2].rfind('\t').unwrap();
+    lines[2].truncate(cut);
+    let bad_txy = w.join("tp001.txy");
+    std::fs::write(&bad_txy, lines.join("\n")).unwrap();
+    let mut v = base(&[]);
+    v.extend([
+        "--txy".into(),
+        s(&bad_txy).into(),
+        "--wav".into(),
+        s(&wav).into(),
+        "--pal".into(),
+        s(&pal).into(),
+    ]);
+    run(v, ":3: expected 17 columns, found 16");
+    // Not an inversion result.
+    let not_est = w.join("not.json");
+    std::fs::write(&not_est, "{\"hello\": 1}").unwrap();
+    let mut v = base(&[]);
+    v.extend([
+        "--txy".into(),
+        s(&txy).into(),
+        "--estimate".into(),
+        s(&not_est).into(),
+    ]);
+    run(v, "not a `vtinv invert --out` result");
+    // Neither --txy nor --dir; --out-csv with one task.
+    run(base(&[]), "give --txy FILE");
+    let mut v = base(&[]);
+    v.extend([
+        "--txy".into(),
+        s(&txy).into(),
+        "--wav".into(),
+        s(&wav).into(),
+        "--out-csv".into(),
+        s(&csv).into(),
+    ]);
+    run(v, "--out-csv goes with --dir");
+}
+
+#[test]
+fn different_durations_warn_and_score_the_overlap() {
+    let f = fixture();
+    let w = work_dir("durations");
+    // The first 0.3 s of tp001's audio against its whole (0.4 s) .txy.
+    let short = w.join("short.wav");
+    let n = (0.3 * f.rate as f64) as usize;
+    vtinv::acoustics::write_wav(&short, &f.samples[..n], f.rate).unwrap();
+    let out = w.join("r.json");
+    let txy = speaker_file("tp001.txy");
+    let (_, stderr) = run_ok(&[
+        "eval",
+        "--txy",
+        s(&txy),
+        "--wav",
+        s(&short),
+        "--pal",
+        s(&speaker_file("PAL.DAT")),
+        "--out",
+        s(&out),
+        "--quiet",
+    ]);
+    assert!(
+        stderr.contains("warning:") && stderr.contains("durations differ"),
+        "{stderr}"
+    );
+    let r = json(&out);
+    assert_eq!(r["warnings"].as_array().unwrap().len(), 1);
+    let total = r["scores"]["frames_total"].as_u64().unwrap();
+    for (name, rx, ry, _, _, frames) in pellets(&r) {
+        // Only the overlap (at most 0.3 s of 6866 us frames) is scored.
+        assert!(
+            frames <= (0.3f64 / 0.006866).ceil() as u64 && frames < total,
+            "{name}: {frames}"
+        );
+        assert!(rx.is_finite() && ry.is_finite());
+    }
+}
