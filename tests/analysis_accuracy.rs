@@ -10,10 +10,11 @@ use vtinv::analysis::testsignal::{steady_vowel, vowel_glide, MALE_VOWELS};
 use vtinv::analysis::{analyse_samples, analyse_wav, AnalysisSettings, ChannelSelect};
 
 /// Median absolute relative error over voiced frames, pooled over all vowels and F0s.
-/// The target for F1 is 3 %; Burg LPC (as Praat) measures about 4.2 % on these
-/// vowels (harmonic attraction at high F0 and source-spectrum bias), so the F1 bound is the
-/// current guarantee, not the target. F2 and F3 meet the 2 % target.
-const MAX_F1_ERROR: f64 = 0.05;
+/// The targets are 3 % for F1 and 2 % for F2 and F3, and they are the bounds.
+/// Measured: F1 1.96 %, F2 0.85 %, F3 0.38 % (with Burg LPC on all frames, as Praat:
+/// 3.81 %, 1.20 %, 0.56 %; energy-weighted LP on voiced frames removes most of the pull of
+/// F1 towards a harmonic). The worst conditions are still harmonic attraction at high F0.
+const MAX_F1_ERROR: f64 = 0.03;
 const TARGET_F1_ERROR: f64 = 0.03;
 const MAX_F2_ERROR: f64 = 0.02;
 const MAX_F3_ERROR: f64 = 0.02;

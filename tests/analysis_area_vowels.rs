@@ -21,22 +21,30 @@ const TARGET_F1_ERROR: f64 = 0.03;
 const TARGET_F2_ERROR: f64 = 0.02;
 const TARGET_F3_ERROR: f64 = 0.02;
 /// Bounds asserted (the current guarantee). Where one is looser than its target, the test
-/// prints a NOTE. Measured (16 vowels, 896 voiced frames): F1 6.80 %, F2 1.88 %, F3 1.21 %.
-/// F1 misses the 3 % target: LPC F1 is pulled towards harmonics (e.g. Story /i/ F1 331 Hz
-/// tracked at 295 Hz, F0 140 Hz), and the tracker loses F1/F2 of the close back rounded
-/// vowels entirely (see [`KNOWN_TRACKER_FAILURES`]). F2 and F3 meet the target.
-const MAX_F1_ERROR: f64 = 0.08;
+/// prints a NOTE. Measured (16 vowels, 896 voiced frames): F1 2.55 %, F2 1.42 %, F3 0.82 %
+/// (before energy-weighted LP and the /u/ tracker fixes: 6.80 %, 1.88 %, 1.21 %). All three
+/// meet the issue 4 targets. The largest per-vowel F1 errors are still harmonic attraction
+/// (Story /I/ F1 437 Hz tracked at 397 Hz, F0 190 Hz; Fant o 563 Hz at 511 Hz, F0 250 Hz).
+const MAX_F1_ERROR: f64 = 0.03;
 const MAX_F2_ERROR: f64 = 0.02;
 const MAX_F3_ERROR: f64 = 0.02;
-/// The shipped set is only /a i u/ (one of them a known failure), so its pooled F1 median is
-/// the /i/ value: 10.04 % measured (F1 278 Hz tracked at 250 Hz, next to the 2nd harmonic of
-/// F0 = 120 Hz). F2 and F3 use the same bounds as above.
-const MAX_SHIPPED_F1_ERROR: f64 = 0.12;
-/// Vowels on which the analysis layer currently fails (F1 and F2 of /u/-like vowels, 300-800
-/// Hz apart by less than ~400 Hz, are merged into one LPC pole pair and the F2 track takes F3):
-/// their frames stay in the pooled medians above, but they are exempt from the per-vowel check.
-const KNOWN_TRACKER_FAILURES: [&str; 4] = ["Fant u", "Story /U/", "Story /u/", "u_fant"];
-/// Per-vowel median errors F1-F3 of every other vowel (measured worst: 10.95 %, 4.65 %, 1.65 %).
+/// The shipped set is only /a i u/ at F0 120 Hz, so its pooled F1 median is the /i/ value:
+/// 6.80 % measured (before: 10.04 %; F1 278 Hz tracked at 256 Hz, next to the 2nd harmonic
+/// at 240 Hz). F2 and F3 use the same bounds as above.
+const MAX_SHIPPED_F1_ERROR: f64 = 0.08;
+/// Vowels on which the analysis layer is known to fail: their frames stay in the pooled
+/// medians above, but they are exempt from the per-vowel check. The area-function /u/-like
+/// vowels (Fant u, Story /U/ and /u/: F1 and F2 300-800 Hz and less than ~400 Hz apart),
+/// whose F1 and F2 the tracker used to merge into one LPC pole pair or shift down by one
+/// formant, now pass (skipped-candidate cost, bandwidth cost relative to the reference and
+/// merged-pair fallback in src/analysis/formant.rs and engine.rs). Left: the shipped u_fant
+/// (F0 120 Hz), F2 median 6.09 % against the 6 % per-vowel bound: on its first ~100 ms and
+/// last ~50 ms, and on a few frames in between, the weighted LP gives F1 (~260 Hz) a
+/// bandwidth of 400-600 Hz, the tracker skips it and F2 takes F3; F1 median 12.3 % (tracked
+/// ~265 Hz against 294 Hz: pulled towards the 2nd harmonic at 240 Hz).
+const KNOWN_TRACKER_FAILURES: [&str; 1] = ["u_fant"];
+/// Per-vowel median errors F1-F3 of every other vowel (measured worst: 9.25 %, 4.27 %, 1.35 %;
+/// before: 10.95 %, 4.65 %, 1.65 %).
 const MAX_VOWEL_ERROR: [f64; 3] = [0.15, 0.06, 0.03];
 /// Steady synthetic vowels should be voiced on almost all frames.
 const MIN_VOICED_FRACTION: f64 = 0.8;
@@ -138,7 +146,7 @@ fn score(name: &str, f0: f64, track: &Track, truth: &[f64; 3], pooled: &mut [Vec
     println!("{row}");
     if KNOWN_TRACKER_FAILURES.contains(&name) {
         println!(
-            "NOTE: {name}: known tracker failure (F1/F2 merged), exempt from the per-vowel check"
+            "NOTE: {name}: known failure (see KNOWN_TRACKER_FAILURES), exempt from the per-vowel check"
         );
     } else {
         for k in 0..3 {

@@ -8,7 +8,7 @@
 use std::collections::VecDeque;
 
 use super::formant::{FormantSettings, State, StateTable, TRACKS};
-use super::lpc::{burg, dap_refine, lpc_roots, Candidate, LpcWorkspace};
+use super::lpc::{burg, dap_refine, lpc_roots, weighted_lpc, Candidate, LpcWorkspace};
 use super::pitch::{PitchAnalyzer, PitchCandidate, PitchSettings};
 use super::viterbi::FixedLagViterbi;
 use super::Frame;
@@ -31,6 +31,23 @@ pub(crate) fn frame_layout(duration_s: f64, settings: &FormantSettings) -> (usiz
     let t0 = (duration_s - (n - 1) as f64 * step) / 2.0;
     (n, t0)
 }
+
+/// The samples of the formant window where it is at least [`WEIGHTED_WINDOW_FLOOR`] of its
+/// peak. Weighted LP weights each squared error by the energy before it, so a sample enters
+/// its sums with about the fourth power of the window: below 3 % of the peak (1e-6 in the
+/// sums) the tails change nothing but cost time (they are about half of the window).
+fn weighted_range(window: &[f64]) -> (usize, usize) {
+    let peak = window.iter().copied().fold(0.0, f64::max);
+    let keep = |w: &f64| *w >= WEIGHTED_WINDOW_FLOOR * peak;
+    let lo = window.iter().position(keep).unwrap_or(0);
+    let hi = window
+        .iter()
+        .rposition(keep)
+        .map_or(window.len(), |i| i + 1);
+    (lo, hi.max(lo))
+}
+
+const WEIGHTED_WINDOW_FLOOR: f64 = 0.03;
 
 /// At most this many formant candidates per frame are kept (lowest first): the tracker's
 /// state count grows combinatorially with it.
@@ -77,7 +94,7 @@ pub(crate) struct Engine {
     pool: Vec<Pending>,
     local_costs: Vec<f64>,
     pitch_costs: Vec<f64>,
-    trans_tables: [Vec<f64>; TRACKS],
+    trans_table: Vec<f64>,
     prev_n: usize,
     prev_pitch_n: usize,
     formant_decided: VecDeque<usize>,
@@ -87,6 +104,14 @@ pub(crate) struct Engine {
     spectrum: Vec<Complex<f64>>,
     spectrum_scratch: Vec<Complex<f64>>,
     harmonics: Vec<(f64, f64)>,
+    fallback: Vec<Candidate>,
+    weighting_samples: usize,
+    /// ln of the current and previous frame's candidate frequencies (transition costs).
+    log_frequencies: Vec<f64>,
+    prev_log_frequencies: Vec<f64>,
+    /// Part of the formant window that weighted LP uses (see [`weighted_range`]).
+    weighted_range: (usize, usize),
+    skip_penalty: Vec<f64>,
 }
 
 impl Engine {
@@ -102,7 +127,7 @@ impl Engine {
         let (n_frames, t0) = frame_layout(duration_s, formant);
         let n = (2.0 * formant.window_length_s * fs).round().max(2.0) as usize;
         let edge = (-12.0f64).exp();
-        let formant_window = (0..n)
+        let formant_window: Vec<f64> = (0..n)
             .map(|i| {
                 let x = (i as f64 - (n as f64 - 1.0) / 2.0) / (n as f64 + 1.0);
                 ((-48.0 * x * x).exp() - edge) / (1.0 - edge)
@@ -125,12 +150,18 @@ impl Engine {
             spectrum: vec![Complex::new(0.0, 0.0); spectrum_len],
             spectrum_scratch: vec![Complex::new(0.0, 0.0); scratch_len],
             harmonics: Vec::new(),
+            fallback: Vec::new(),
+            weighted_range: weighted_range(&formant_window),
+            log_frequencies: Vec::new(),
+            prev_log_frequencies: Vec::new(),
+            weighting_samples: (formant.energy_weighting_ms * 1e-3 * fs).round() as usize,
+            skip_penalty: Vec::new(),
             fs,
             n_frames,
             t0,
             step: formant.time_step_s,
             global_peak,
-            formant_window,
+            formant_window: formant_window.clone(),
             pitch: pa,
             lpc: LpcWorkspace::new(order),
             order,
@@ -156,7 +187,7 @@ impl Engine {
             pool: Vec::new(),
             local_costs: Vec::new(),
             pitch_costs: Vec::new(),
-            trans_tables: Default::default(),
+            trans_table: Vec::new(),
             prev_n: 0,
             prev_pitch_n: 0,
             formant_decided: VecDeque::new(),
@@ -280,7 +311,8 @@ impl Engine {
         for (x, w) in self.frame_f.iter_mut().zip(self.formant_window.iter()) {
             *x *= w;
         }
-        if burg(&self.frame_f, self.order, &mut self.lpc) {
+        let ok = self.fit_lpc(self.order, clear_f0.is_some());
+        if ok {
             if let (Some(f0), true) = (clear_f0, self.fs_settings.dap_iterations > 0) {
                 self.harmonic_peaks(f0);
                 dap_refine(
@@ -299,13 +331,106 @@ impl Engine {
         } else {
             p.candidates.clear();
         }
+        // F1 and F2 merged into one pole pair (close back vowels): try a higher order.
+        if clear_f0.is_some() && self.merged_pair_suspected(&p.candidates) {
+            self.split_merged_pair(&mut p.candidates);
+        }
         // Keep candidate counts bounded (state count grows combinatorially).
         p.candidates.truncate(MAX_CANDIDATES);
-
         self.push_formant_states(&mut p);
         self.push_pitch_states(&p, unvoiced);
         self.pending.push_back(p);
         self.emit_decided();
+    }
+
+    /// Fit the predictor of `order` to the current formant frame: energy-weighted LP on
+    /// voiced frames (if enabled), Burg otherwise.
+    fn fit_lpc(&mut self, order: usize, voiced: bool) -> bool {
+        if voiced && self.weighting_samples > 0 {
+            let (lo, hi) = self.weighted_range;
+            weighted_lpc(
+                &self.frame_f[lo..hi],
+                order,
+                self.weighting_samples,
+                &mut self.lpc,
+            )
+        } else {
+            burg(&self.frame_f, order, &mut self.lpc)
+        }
+    }
+
+    /// Whether the candidates of a voiced frame look like F1 and F2 merged into one pole
+    /// pair (close back vowels: F1 300, F2 650 Hz of /u/ seen as one pole near 430 Hz, or as
+    /// a sharp pole next to a broad one): fewer than `num_formants` sharp candidates
+    /// (bandwidth below [`Self::merge_sharp_hz`]), the lowest sharp one below the F2
+    /// reference and the next sharp one above it, and a sign of the missing resonance: fewer
+    /// than `num_formants` candidates in all, or a broad candidate within an octave of the
+    /// lowest sharp one (below the F2 reference).
+    fn merged_pair_suspected(&self, candidates: &[Candidate]) -> bool {
+        let fs = &self.fs_settings;
+        if fs.fallback_order_increase == 0 {
+            return false;
+        }
+        let limit = self.merge_sharp_hz();
+        let is_sharp = |c: &&Candidate| c.bandwidth_hz < limit;
+        let count = candidates.iter().filter(is_sharp).count();
+        let mut sharp = candidates.iter().filter(is_sharp);
+        let Some(lowest) = sharp.next() else {
+            return false;
+        };
+        let upper = sharp.next().map_or(self.max_hz, |c| c.frequency_hz);
+        let f2_reference = self.references[1];
+        if count >= fs.num_formants || lowest.frequency_hz >= f2_reference || upper <= f2_reference
+        {
+            return false;
+        }
+        let f1 = lowest.frequency_hz;
+        candidates.len() < fs.num_formants
+            || candidates.iter().any(|c| {
+                c.bandwidth_hz >= limit
+                    && c.frequency_hz < f2_reference
+                    && c.frequency_hz > 0.5 * f1
+                    && c.frequency_hz < 2.0 * f1
+            })
+    }
+
+    /// Bandwidth below which a candidate counts as sharp for [`Self::merged_pair_suspected`].
+    fn merge_sharp_hz(&self) -> f64 {
+        0.5 * self.fs_settings.tracker.skipped_bandwidth_hz
+    }
+
+    /// Re-analyse the current frame at the LPC order raised by `fallback_order_increase`;
+    /// keep that order's candidates if they hold two sharp resonances below the F2 reference
+    /// (the merged pair split), else the original ones.
+    fn split_merged_pair(&mut self, candidates: &mut Vec<Candidate>) {
+        let order = self.order + self.fs_settings.fallback_order_increase;
+        if !self.fit_lpc(order, true) {
+            return;
+        }
+        if self.fs_settings.dap_iterations > 0 {
+            dap_refine(
+                &mut self.lpc,
+                &self.harmonics,
+                self.fs_settings.dap_iterations,
+            );
+        }
+        lpc_roots(
+            &mut self.lpc,
+            self.fs,
+            self.min_hz,
+            self.max_hz,
+            &mut self.fallback,
+        );
+        let limit = self.merge_sharp_hz();
+        let split = self
+            .fallback
+            .iter()
+            .filter(|c| c.frequency_hz < self.references[1] && c.bandwidth_hz < limit)
+            .count()
+            >= 2;
+        if split {
+            std::mem::swap(&mut self.fallback, candidates);
+        }
     }
 
     /// Harmonic peaks of the current (windowed, pre-emphasised) formant frame: for each
@@ -361,8 +486,28 @@ impl Engine {
         p.states_n = n;
         let states: &[State] = self.states.get(n);
         self.local_costs.clear();
+        self.skip_penalty.clear();
+        self.skip_penalty.extend(
+            p.candidates.iter().map(|c| {
+                ts.skipped_cost * (1.0 - c.bandwidth_hz / ts.skipped_bandwidth_hz).max(0.0)
+            }),
+        );
         for s in states {
             let mut c = 0.0;
+            // Candidates skipped below the highest assigned one.
+            let mut assigned = 0u32;
+            let mut highest = -1i8;
+            for &idx in s.iter() {
+                if idx >= 0 {
+                    assigned |= 1 << idx;
+                    highest = highest.max(idx);
+                }
+            }
+            for j in 0..highest.max(0) as usize {
+                if assigned & (1 << j) == 0 {
+                    c += self.skip_penalty[j];
+                }
+            }
             for (k, &idx) in s.iter().enumerate() {
                 if idx < 0 {
                     c += ts.missing_cost;
@@ -370,47 +515,43 @@ impl Engine {
                     let cand = p.candidates[idx as usize];
                     let r = self.references[k];
                     c += ts.frequency_cost * (cand.frequency_hz - r).abs() / r
-                        + ts.bandwidth_cost * cand.bandwidth_hz / cand.frequency_hz;
+                        + ts.bandwidth_cost * cand.bandwidth_hz / cand.frequency_hz.max(r);
                 }
             }
             self.local_costs.push(c);
         }
-        // Per-track transition tables between previous candidates (+ empty, last index) and
-        // current ones (+ empty): state transitions then cost four lookups.
-        let prev_candidates: &[Candidate] = match self.pending.back() {
-            Some(prev) => &prev.candidates,
-            None => &[],
-        };
+        // Transition table between previous candidates (+ empty, last index) and current
+        // ones (+ empty), the same for every track: state transitions then cost four lookups.
+        std::mem::swap(&mut self.log_frequencies, &mut self.prev_log_frequencies);
+        self.log_frequencies.clear();
+        self.log_frequencies
+            .extend(p.candidates.iter().map(|c| c.frequency_hz.ln()));
         let (np, nc) = (self.prev_n + 1, n + 1);
-        for table in self.trans_tables.iter_mut() {
-            table.clear();
-            table.resize(np * nc, 0.0);
-            for a in 0..np {
-                for b in 0..nc {
-                    let v = match (a < self.prev_n, b < n) {
-                        (true, true) => {
-                            let (fa, fb) = (
-                                prev_candidates[a].frequency_hz,
-                                p.candidates[b].frequency_hz,
-                            );
-                            ts.transition_cost * time_scale * (fb / fa).ln().abs()
-                        }
-                        (false, false) => 0.0,
-                        _ => ts.missing_transition_cost * time_scale,
-                    };
-                    table[a * nc + b] = v;
-                }
+        let table = &mut self.trans_table;
+        table.clear();
+        table.resize(np * nc, 0.0);
+        for a in 0..np {
+            for b in 0..nc {
+                table[a * nc + b] = match (a < self.prev_n, b < n) {
+                    (true, true) => {
+                        ts.transition_cost
+                            * time_scale
+                            * (self.log_frequencies[b] - self.prev_log_frequencies[a]).abs()
+                    }
+                    (false, false) => 0.0,
+                    _ => ts.missing_transition_cost * time_scale,
+                };
             }
         }
         let prev_states: &[State] = self.states.get(self.prev_n);
         let prev_n = self.prev_n;
-        let tables = &self.trans_tables;
+        let table = &self.trans_table;
         let slot = |idx: i8, count: usize| if idx < 0 { count } else { idx as usize };
         let decided = self.formant_viterbi.push(&self.local_costs, |i, j| {
             let (a, b) = (&prev_states[i], &states[j]);
             let mut c = 0.0;
             for k in 0..TRACKS {
-                c += tables[k][slot(a[k], prev_n) * nc + slot(b[k], n)];
+                c += table[slot(a[k], prev_n) * nc + slot(b[k], n)];
             }
             c
         });

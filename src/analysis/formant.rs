@@ -6,8 +6,18 @@
 //! (fixed-lag Viterbi, see [`super::viterbi`])
 //!
 //! - per assigned track `k` with candidate `(f, b)`:
-//!   `frequency_cost * |f - ref_k| / ref_k + bandwidth_cost * b / f`;
+//!   `frequency_cost * |f - ref_k| / ref_k + bandwidth_cost * b / max(f, ref_k)`
+//!   (Praat divides by `f`: that makes a broad low F1, e.g. 300 Hz wide at 300 Hz, cost as
+//!   much as a formant twice as far from its reference, and the track then drops the true
+//!   F1 and shifts every formant down by one);
 //! - per empty track: `missing_cost`;
+//! - per candidate left unassigned *below* the highest assigned one (a resonance the state
+//!   claims is not a formant although a higher formant is tracked):
+//!   `skipped_cost * max(0, 1 - b / skipped_bandwidth_hz)`, so sharp resonances cannot be
+//!   skipped for free while broad LPC poles (spectral tilt, source ripple) still can. Without
+//!   it, a back vowel whose F1 and F2 are both far below the reference values (/u/: F1 300,
+//!   F2 700 Hz) is cheaper as "F1 = true F2, F2 = true F3, ..." with the true F1 dropped;
+//!   candidates above the highest assigned one are free to skip;
 //! - between frames, per track present in both: `transition_cost * |ln(f / f_prev)|`
 //!   (scaled by `0.01 s / time step` so the cost per second is independent of the step);
 //!   per track present in only one of them: `missing_transition_cost`.
@@ -39,13 +49,36 @@ pub struct FormantSettings {
     /// Candidates below this frequency or above `max_formant_hz - this` are dropped (Hz).
     /// Default 50.
     pub margin_hz: f64,
-    /// On frames with a clear F0, refine the Burg predictor with this many iterations of
+    /// On frames with a clear F0, refine the LPC predictor with this many iterations of
     /// discrete all-pole modelling on the harmonic peaks ([`super::lpc::dap_refine`]); 0 gives
-    /// plain Burg as Praat. Default 0: experimental; on the synthetic vowels of
+    /// the plain predictor. Default 0: experimental; on the synthetic vowels of
     /// tests/analysis_accuracy.rs it lowered F2 errors but raised F1 errors.
     pub dap_iterations: usize,
+    /// On voiced frames (clear F0), the LPC is not Burg but energy-weighted linear prediction
+    /// ([`super::lpc::weighted_lpc`]) whose weight is the energy of the preceding this many
+    /// ms: it leans on the closed glottal phases, which removes most of the pull of F1
+    /// towards a harmonic (pooled F1 errors on the synthetic vowels of the tests: 3.8 % with
+    /// Burg, 2.0 % with it). 0 gives Burg on all frames (as Praat). Default 2.5.
+    #[serde(default = "default_energy_weighting_ms")]
+    pub energy_weighting_ms: f64,
+    /// When the candidates of a voiced frame look like two close formants merged into one
+    /// pole pair (F1 and F2 of /u/: one sharp pole below the F2 reference, the next sharp one
+    /// above it, too few sharp poles in all and a pole missing or broad next to the first),
+    /// the frame is analysed again with the LPC order raised by this much; those candidates
+    /// are used if they hold two sharp resonances below the F2 reference. 0 disables.
+    /// Default 2.
+    #[serde(default = "default_fallback_order_increase")]
+    pub fallback_order_increase: usize,
     /// Tracker costs and reference values.
     pub tracker: TrackerSettings,
+}
+
+fn default_energy_weighting_ms() -> f64 {
+    2.5
+}
+
+fn default_fallback_order_increase() -> usize {
+    2
 }
 
 impl Default for FormantSettings {
@@ -58,6 +91,8 @@ impl Default for FormantSettings {
             pre_emphasis_from_hz: 50.0,
             margin_hz: 50.0,
             dap_iterations: 0,
+            energy_weighting_ms: default_energy_weighting_ms(),
+            fallback_order_increase: default_fallback_order_increase(),
             tracker: TrackerSettings::default(),
         }
     }
@@ -99,6 +134,13 @@ pub struct TrackerSettings {
     pub missing_cost: f64,
     /// Cost of a track appearing or disappearing between frames. Default 0.5.
     pub missing_transition_cost: f64,
+    /// Cost of leaving a sharp candidate unassigned below the highest assigned one (see the
+    /// module documentation). Default 2; 0 disables it.
+    #[serde(default = "default_skipped_cost")]
+    pub skipped_cost: f64,
+    /// Candidates at least this broad (Hz) may be skipped for free. Default 500.
+    #[serde(default = "default_skipped_bandwidth_hz")]
+    pub skipped_bandwidth_hz: f64,
     /// Frames the Viterbi decision lags behind the newest frame. Default 100 (1 s at 10 ms).
     pub lag_frames: usize,
 }
@@ -112,9 +154,19 @@ impl Default for TrackerSettings {
             transition_cost: 1.0,
             missing_cost: 1.5,
             missing_transition_cost: 0.5,
+            skipped_cost: default_skipped_cost(),
+            skipped_bandwidth_hz: default_skipped_bandwidth_hz(),
             lag_frames: 100,
         }
     }
+}
+
+fn default_skipped_cost() -> f64 {
+    2.0
+}
+
+fn default_skipped_bandwidth_hz() -> f64 {
+    500.0
 }
 
 /// A state: for each track, the index of its candidate, or -1 when empty.

@@ -25,7 +25,14 @@ pub struct LpcWorkspace {
     backward: Vec<f64>,
     coefficients: Vec<f64>,
     previous: Vec<f64>,
+    weights: Vec<f64>,
+    weighted: Vec<f64>,
+    covariance: Vec<f64>,
     companion: DMatrix<f64>,
+    /// Roots of the last polynomial solved, in the order the deflation found them (the
+    /// starting points of the next frame's Laguerre iterations), and its degree.
+    last_roots: [Complex64; MAX_ROOT_ORDER],
+    last_order: usize,
 }
 
 impl LpcWorkspace {
@@ -35,7 +42,12 @@ impl LpcWorkspace {
             backward: Vec::new(),
             coefficients: vec![0.0; order + 1],
             previous: vec![0.0; order + 1],
+            weights: Vec::new(),
+            weighted: Vec::new(),
+            covariance: Vec::new(),
             companion: DMatrix::zeros(order.max(1), order.max(1)),
+            last_roots: [Complex64::new(0.0, 0.0); MAX_ROOT_ORDER],
+            last_order: 0,
         }
     }
 
@@ -114,6 +126,131 @@ pub fn burg(x: &[f64], order: usize, ws: &mut LpcWorkspace) -> bool {
     ws.coefficients.iter().all(|c| c.is_finite())
 }
 
+/// Highest order [`weighted_lpc`] handles.
+pub const WLP_MAX_ORDER: usize = 31;
+
+/// Weighted linear prediction (Ma, Kamp & Willems 1993; Magi et al. 2009): the covariance
+/// method with each squared prediction error weighted by the short-time energy of the `m`
+/// samples before it, `w[t] = Σ_{k=1..m} x[t-k]²` (plus a tiny floor). On voiced speech the
+/// weight peaks just after each glottal closure, where the signal is the free response of
+/// the tract, so the fit leans on the closed phases: far less pull of F1 towards a
+/// harmonic and less bias from the source spectrum than Burg or the autocorrelation method.
+/// The predictor is not guaranteed minimum phase; [`lpc_roots`] reflects any root outside
+/// the unit circle. Returns `false` (no usable coefficients) on an empty frame or a singular
+/// system, like [`burg`].
+pub fn weighted_lpc(x: &[f64], order: usize, m: usize, ws: &mut LpcWorkspace) -> bool {
+    let n = x.len();
+    let p = order;
+    ws.coefficients.clear();
+    ws.coefficients.resize(p + 1, 0.0);
+    ws.coefficients[0] = 1.0;
+    let start = p.max(m);
+    if p == 0 || m == 0 || p > WLP_MAX_ORDER || n <= start + p {
+        return false;
+    }
+    let energy: f64 = x.iter().map(|v| v * v).sum();
+    if !(energy > 1e-30) || !energy.is_finite() {
+        return false;
+    }
+    // Weights for t in start..n (running sum of the m previous squares).
+    let floor = 1e-6 * m as f64 * energy / n as f64;
+    ws.weights.clear();
+    let mut w: f64 = x[start - m..start].iter().map(|v| v * v).sum();
+    for t in start..n {
+        ws.weights.push(w.max(0.0) + floor);
+        w += x[t] * x[t] - x[t - m] * x[t - m];
+    }
+    // Weighted covariances r[i][j] = Σ_t w[t] x[t-i] x[t-j], 0 <= i <= j <= p.
+    let len = n - start;
+    // Row-major (p+1)² and p² scratch in the workspace: zeroing fixed 32x32 arrays per
+    // frame cost more than the solve.
+    let q = p + 1;
+    let mut r = std::mem::take(&mut ws.covariance);
+    r.clear();
+    r.resize(q * q, 0.0);
+    let ok = weighted_solve(x, p, start, len, &mut r, ws);
+    ws.covariance = r;
+    ok
+}
+
+fn weighted_solve(
+    x: &[f64],
+    p: usize,
+    start: usize,
+    len: usize,
+    r: &mut [f64],
+    ws: &mut LpcWorkspace,
+) -> bool {
+    let q = p + 1;
+    for i in 0..=p {
+        ws.weighted.clear();
+        ws.weighted.extend(
+            ws.weights
+                .iter()
+                .zip(&x[start - i..start - i + len])
+                .map(|(w, v)| w * v),
+        );
+        for j in i..=p {
+            r[i * q + j] = dot4(&ws.weighted, &x[start - j..start - j + len]);
+        }
+    }
+    // Solve r[1..=p][1..=p] a = -r[0][1..=p] by Cholesky (the matrix is positive
+    // definite unless the frame is degenerate). Cholesky factor L (lower, row-major p x p) of r[1..=p][1..=p], in place of the
+    // unused lower triangle of r shifted by one: l(i, j) = r[(i + 1) * q + j] for j <= i.
+    let r00 = r[0];
+    for i in 0..p {
+        for j in 0..=i {
+            let mut s = r[(j + 1) * q + i + 1];
+            for k in 0..j {
+                s -= r[(i + 1) * q + k] * r[(j + 1) * q + k];
+            }
+            if i == j {
+                if !(s > 1e-12 * r00) {
+                    return false;
+                }
+                r[(i + 1) * q + i] = s.sqrt();
+            } else {
+                r[(i + 1) * q + j] = s / r[(j + 1) * q + j];
+            }
+        }
+    }
+    let l = |i: usize, j: usize| r[(i + 1) * q + j];
+    let mut y = [0.0f64; WLP_MAX_ORDER];
+    for i in 0..p {
+        let mut s = -r[i + 1];
+        for k in 0..i {
+            s -= l(i, k) * y[k];
+        }
+        y[i] = s / l(i, i);
+    }
+    for i in (0..p).rev() {
+        let mut s = y[i];
+        for k in i + 1..p {
+            s -= l(k, i) * ws.coefficients[k + 1];
+        }
+        ws.coefficients[i + 1] = s / l(i, i);
+    }
+    ws.coefficients.iter().all(|c| c.is_finite())
+}
+
+/// Dot product with four partial sums (vectorises; the order of summation is fixed, so the
+/// result is deterministic).
+fn dot4(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
 /// Roots of the predictor polynomial of the last [`burg`] call, as formant candidates with
 /// frequency in `(min_hz, max_hz)`, sorted by frequency. Roots come from Laguerre's method
 /// with deflation, each polished on the full polynomial (Praat polishes too); if that fails
@@ -141,8 +278,17 @@ pub fn lpc_roots(
     // Laguerre with deflation and polishing (fast, no allocation); the companion-matrix
     // eigenvalues (nalgebra) are the fallback if it does not converge.
     let mut roots = [Complex64::new(0.0, 0.0); MAX_ROOT_ORDER];
-    let found = order <= MAX_ROOT_ORDER && laguerre_roots(&a[..=order], &mut roots[..order]);
-    if !found {
+    // Consecutive frames have close polynomials: the previous frame's roots (same degree)
+    // are good starting points and save most Laguerre iterations. The result is the same
+    // set of roots (each is polished on the full polynomial), and deterministic: the
+    // previous frame does not depend on how the input was chunked.
+    let warm = (ws.last_order == order).then_some(&ws.last_roots[..order]);
+    let found = order <= MAX_ROOT_ORDER && laguerre_roots(&a[..=order], warm, &mut roots[..order]);
+    if found {
+        ws.last_roots[..order].copy_from_slice(&roots[..order]);
+        ws.last_order = order;
+    } else {
+        ws.last_order = 0;
         if ws.companion.nrows() != order {
             ws.companion = DMatrix::zeros(order, order);
         } else {
@@ -271,9 +417,10 @@ fn laguerre(c: &[Complex64], mut x: Complex64) -> Option<Complex64> {
 }
 
 /// All roots of `z^p + a1 z^(p-1) + ... + ap` (`a = [1, a1, ..., ap]`) into `out` (length p):
-/// Laguerre on the successively deflated polynomial, each root then polished on the full
-/// polynomial. Returns `false` if any root fails to converge.
-fn laguerre_roots(a: &[f64], out: &mut [Complex64]) -> bool {
+/// Laguerre on the successively deflated polynomial (the `j`-th deflation step starting
+/// from `start[j]` if given, else from 0), each root then polished on the full polynomial.
+/// Returns `false` if any root fails to converge.
+fn laguerre_roots(a: &[f64], start: Option<&[Complex64]>, out: &mut [Complex64]) -> bool {
     let p = a.len() - 1;
     if p == 0 || p > MAX_ROOT_ORDER || out.len() != p {
         return false;
@@ -285,7 +432,8 @@ fn laguerre_roots(a: &[f64], out: &mut [Complex64]) -> bool {
     }
     let mut work = full;
     for j in (1..=p).rev() {
-        let Some(mut x) = laguerre(&work[..=j], Complex64::new(0.0, 0.0)) else {
+        let guess = start.map_or(Complex64::new(0.0, 0.0), |g| g[j - 1]);
+        let Some(mut x) = laguerre(&work[..=j], guess) else {
             return false;
         };
         if x.im.abs() <= 2.0 * f64::EPSILON * x.re.abs() {
@@ -446,6 +594,60 @@ mod tests {
         assert_eq!(out.len(), 1, "{out:?}");
         assert!((out[0].frequency_hz - f).abs() < 5.0, "{out:?}");
         assert!((out[0].bandwidth_hz - bw).abs() < 30.0, "{out:?}");
+    }
+
+    /// Two resonators (500 and 1500 Hz) driven by an impulse train at 10 kHz, Gaussian-ish
+    /// tapered: weighted LP finds both, and warm-started roots equal cold-started ones.
+    #[test]
+    fn weighted_lp_recovers_two_resonances_and_warm_roots_match() {
+        let fs = 10_000.0;
+        let mut y = vec![0.0; 3000];
+        let mut x: Vec<f64> = (0..y.len())
+            .map(|n| if n % 80 == 0 { 1.0 } else { 0.0 })
+            .collect();
+        for (f, bw) in [(500.0f64, 60.0f64), (1500.0, 90.0)] {
+            let r = (-std::f64::consts::PI * bw / fs).exp();
+            let c1 = 2.0 * r * (2.0 * std::f64::consts::PI * f / fs).cos();
+            let c2 = -r * r;
+            for n in 0..y.len() {
+                let y1 = if n >= 1 { y[n - 1] } else { 0.0 };
+                let y2 = if n >= 2 { y[n - 2] } else { 0.0 };
+                y[n] = x[n] + c1 * y1 + c2 * y2;
+            }
+            x.copy_from_slice(&y);
+        }
+        let frame: Vec<f64> = x[1000..1500]
+            .iter()
+            .enumerate()
+            .map(|(i, v)| {
+                let u = (i as f64 - 249.5) / 501.0;
+                v * (-48.0 * u * u).exp()
+            })
+            .collect();
+        let mut ws = LpcWorkspace::new(4);
+        assert!(weighted_lpc(&frame, 4, 25, &mut ws));
+        let mut cold = Vec::new();
+        lpc_roots(&mut ws, fs, 50.0, 4950.0, &mut cold);
+        assert_eq!(cold.len(), 2, "{cold:?}");
+        assert!((cold[0].frequency_hz - 500.0).abs() < 10.0, "{cold:?}");
+        assert!((cold[1].frequency_hz - 1500.0).abs() < 15.0, "{cold:?}");
+        // Same polynomial again: now started from the previous roots.
+        let mut warm = Vec::new();
+        lpc_roots(&mut ws, fs, 50.0, 4950.0, &mut warm);
+        assert_eq!(warm.len(), cold.len());
+        for (a, b) in warm.iter().zip(&cold) {
+            assert!(
+                (a.frequency_hz - b.frequency_hz).abs() < 1e-6,
+                "{warm:?} {cold:?}"
+            );
+            assert!(
+                (a.bandwidth_hz - b.bandwidth_hz).abs() < 1e-6,
+                "{warm:?} {cold:?}"
+            );
+        }
+        // Degenerate input is refused, not turned into NaNs.
+        assert!(!weighted_lpc(&[0.0; 500], 4, 25, &mut ws));
+        assert!(!weighted_lpc(&frame[..20], 4, 25, &mut ws));
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! Acoustic analysis of recordings: WAV reading, formant (Burg LPC) and F0 tracks.
+//! Acoustic analysis of recordings: WAV reading, formant (LPC) and F0 tracks.
 //!
 //! # Pipeline
 //! 1. [`WavSource`] reads a validated WAV file in blocks (mono mix or one channel, samples
@@ -14,9 +14,12 @@
 //!   Praat: `n = floor((D - 2 L) / step) + 1` frames (D duration, L window length), centred as
 //!   a group; a recording shorter than `2 L` (50 ms by default) has no frames.
 //! - Formants: pre-emphasis from 50 Hz, Gaussian window of physical length `2 L` (Praat's
-//!   "window length" `L` = 25 ms is the effective length), Burg LPC of order `2 * num_formants`,
-//!   roots of the predictor polynomial (Laguerre + polishing), candidates in
-//!   `(50, max_formant - 50)` Hz, then the F1-F4 Viterbi tracker of [`formant`].
+//!   "window length" `L` = 25 ms is the effective length), LPC of order `2 * num_formants`
+//!   (on voiced frames short-time-energy weighted LP, which leans on the closed glottal
+//!   phases, [`lpc::weighted_lpc`]; Burg as Praat on the others), roots of the predictor
+//!   polynomial (Laguerre + polishing), candidates in `(50, max_formant - 50)` Hz; a voiced
+//!   frame whose candidates look like F1 and F2 merged into one pole pair is analysed again
+//!   at order `2 * num_formants + 2`; then the F1-F4 Viterbi tracker of [`formant`].
 //! - Bandwidth: the -3 dB bandwidth of the pole pair, `-ln|z| * fs / π`.
 //! - F0: normalised autocorrelation with an FFT over a Hann window of `3 / f0_min` s, plus a
 //!   Viterbi path over candidates and "unvoiced" ([`pitch`]). Voicing is stricter than
@@ -195,6 +198,7 @@ impl AnalysisSettings {
             t.transition_cost,
             t.missing_cost,
             t.missing_transition_cost,
+            t.skipped_cost,
             p.voicing_threshold,
             p.silence_threshold,
             p.octave_cost,
@@ -203,6 +207,24 @@ impl AnalysisSettings {
         ];
         if costs.iter().any(|c| !c.is_finite() || *c < 0.0) {
             return bad("costs and thresholds must be finite and >= 0".into());
+        }
+        if !(t.skipped_bandwidth_hz.is_finite() && t.skipped_bandwidth_hz > 0.0) {
+            return bad("skipped-candidate bandwidth must be positive".into());
+        }
+        if !(f.energy_weighting_ms.is_finite()
+            && f.energy_weighting_ms >= 0.0
+            && f.energy_weighting_ms <= 20.0)
+        {
+            return bad(format!(
+                "energy weighting {} ms: must be in [0, 20] ms",
+                f.energy_weighting_ms
+            ));
+        }
+        if f.fallback_order_increase > 10 {
+            return bad(format!(
+                "LPC fallback order increase {}: must be at most 10",
+                f.fallback_order_increase
+            ));
         }
         if let Some(r) = t.reference_hz {
             if r.iter().any(|v| !v.is_finite() || *v <= 0.0) {
