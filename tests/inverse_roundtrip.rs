@@ -98,10 +98,19 @@ fn inversion_of_model_generated_speech() {
                 e_dyn += dist(truth[p], dynamic[p]);
                 n += 1;
             }
-            let k = gt.frames.partition_point(|g| g.time_s < f.time_s).min(gt.frames.len() - 1);
+            let k = gt
+                .frames
+                .partition_point(|g| g.time_s < f.time_s)
+                .min(gt.frames.len() - 1);
             let g = &gt.frames[k];
-            let shape = fw.grid().area_function(&fw.model, &g.positions, &g.activations).unwrap();
-            let true_f = fw.formants_of(&area_function_of(&shape).unwrap()).unwrap().0;
+            let shape = fw
+                .grid()
+                .area_function(&fw.model, &g.positions, &g.activations)
+                .unwrap();
+            let true_f = fw
+                .formants_of(&area_function_of(&shape).unwrap())
+                .unwrap()
+                .0;
             let model = f.formants_model_hz.unwrap();
             for q in 0..4 {
                 if let Some(m) = f.formants_measured_hz[q] {
@@ -126,7 +135,9 @@ fn inversion_of_model_generated_speech() {
             e_dyn / n as f64,
             fmt(&inv.summary.mean_formant_error_pct),
             fmt(&dyn_err),
-            tracker.map(|v| format!("{:.1}", v / frames as f64)).join(" / ")
+            tracker
+                .map(|v| format!("{:.1}", v / frames as f64))
+                .join(" / ")
         );
         let med = common::median(f12);
         assert!(
@@ -134,6 +145,9 @@ fn inversion_of_model_generated_speech() {
             "{label}: static T1-T4 error {:.2} mm",
             e_static / n as f64
         );
-        assert!(med <= MAX_MEDIAN_F12_MISFIT, "{label}: median F1/F2 misfit {med:.3}");
+        assert!(
+            med <= MAX_MEDIAN_F12_MISFIT,
+            "{label}: median F1/F2 misfit {med:.3}"
+        );
     }
 }

@@ -274,7 +274,14 @@ pub fn invert(
     let refined = refine::refine_path(problem, &scaled, &path, settings, progress)?;
     let mut inversion = output::assemble(problem, &scaled, &refined, settings);
     if settings.dynamic_iterations > 0 && inversion.summary.refined_frames > 0 {
-        dynamic::resimulate(problem, &scaled, &refined, &mut inversion, settings, progress)?;
+        dynamic::resimulate(
+            problem,
+            &scaled,
+            &refined,
+            &mut inversion,
+            settings,
+            progress,
+        )?;
     }
     output::unscale(&mut inversion, track, scale);
     Ok(inversion)
@@ -301,8 +308,11 @@ pub fn estimate_formant_scale(
     settings: &InversionSettings,
 ) -> f64 {
     use rayon::prelude::*;
-    let frames: Vec<&crate::analysis::Frame> =
-        track.frames.iter().filter(|f| candidates::usable(f)).collect();
+    let frames: Vec<&crate::analysis::Frame> = track
+        .frames
+        .iter()
+        .filter(|f| candidates::usable(f))
+        .collect();
     if frames.is_empty() {
         return 1.0;
     }
@@ -316,7 +326,11 @@ pub fn estimate_formant_scale(
                 .iter()
                 .map(|f| {
                     let m = f.formants_hz.map(|v| v.map(|x| x / s));
-                    let q = [m[0].unwrap_or(0.0), m[1].unwrap_or(0.0), m[2].unwrap_or(0.0)];
+                    let q = [
+                        m[0].unwrap_or(0.0),
+                        m[1].unwrap_or(0.0),
+                        m[2].unwrap_or(0.0),
+                    ];
                     problem
                         .index
                         .knn(q, 4)

@@ -122,7 +122,11 @@ pub fn model_points_mm(
     let named = model.named_points(x);
     MODEL_POINT_NAMES
         .iter()
-        .filter_map(|(cb, m)| named.get(*m).map(|p| (cb.to_string(), [10.0 * p[0], 10.0 * p[1]])))
+        .filter_map(|(cb, m)| {
+            named
+                .get(*m)
+                .map(|p| (cb.to_string(), [10.0 * p[0], 10.0 * p[1]]))
+        })
         .collect()
 }
 
