@@ -360,8 +360,8 @@ fn picture(forward: &ModelForward, inv: &Inversion, input: &Path) -> String {
     let shape_colours = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728"];
     let n = statics.len().min(4);
     for s in 0..n {
-        let i = statics[(s * statics.len()) / n.max(1)
-            + statics.len() / (2 * n.max(1)).min(statics.len() - 1)];
+        // Centres of n equal parts of the static frames.
+        let i = statics[((2 * s + 1) * statics.len() / (2 * n)).min(statics.len() - 1)];
         if let Some(x) = &inv.static_positions[i] {
             render::draw_midsagittal(
                 &mut svg,
