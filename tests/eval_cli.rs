@@ -463,6 +463,15 @@ fn bad_input_exits_2_without_output() {
         v.extend(extra.iter().map(|x| x.to_string()));
         v
     };
+    // The base arguments plus (flag, path) pairs.
+    let with = |pairs: &[(&str, &Path)]| -> Vec<String> {
+        let mut v = base(&[]);
+        for (flag, path) in pairs {
+            v.push(flag.to_string());
+            v.push(s(path).to_string());
+        }
+        v
+    };
     let run = |v: Vec<String>, expect: &str| {
         let a: Vec<&str> = v.iter().map(|x| x.as_str()).collect();
         assert_fails_cleanly(&a, &outs, expect);
@@ -472,9 +481,7 @@ fn bad_input_exits_2_without_output() {
     std::fs::create_dir_all(&lonely_dir).unwrap();
     let lonely = lonely_dir.join("tp009.txy");
     std::fs::copy(&txy, &lonely).unwrap();
-    let mut v = base(&[]);
-    v.extend(["--txy".into(), s(&lonely).into()]);
-    run(v, "no matching wav");
+    run(with(&[("--txy", &lonely)]), "no matching wav");
     assert_fails_cleanly(
         &["eval", "--dir", s(&lonely_dir), "--out-csv", s(&csv)],
         &outs,
@@ -489,47 +496,21 @@ fn bad_input_exits_2_without_output() {
     );
     // Missing files.
     let nope = w.join("nope.txy");
-    let mut v = base(&[]);
-    v.extend([
-        "--txy".into(),
-        s(&nope).into(),
-        "--wav".into(),
-        s(&wav).into(),
-    ]);
-    run(v, "nope.txy");
+    run(with(&[("--txy", &nope), ("--wav", &wav)]), "nope.txy");
     let nowav = w.join("nope.wav");
-    let mut v = base(&[]);
-    v.extend([
-        "--txy".into(),
-        s(&txy).into(),
-        "--wav".into(),
-        s(&nowav).into(),
-    ]);
-    run(v, "nope.wav");
+    run(with(&[("--txy", &txy), ("--wav", &nowav)]), "nope.wav");
     let nopal = w.join("NOPE.DAT");
-    let mut v = base(&[]);
-    v.extend([
-        "--txy".into(),
-        s(&txy).into(),
-        "--wav".into(),
-        s(&wav).into(),
-        "--pal".into(),
-        s(&nopal).into(),
-    ]);
-    run(v, "NOPE.DAT");
+    run(
+        with(&[("--txy", &txy), ("--wav", &wav), ("--pal", &nopal)]),
+        "NOPE.DAT",
+    );
     // A PAL.DAT with 2 points.
     let pal2 = w.join("PAL2.DAT");
     std::fs::write(&pal2, "-5000 10000\n-20000 15000\n").unwrap();
-    let mut v = base(&[]);
-    v.extend([
-        "--txy".into(),
-        s(&txy).into(),
-        "--wav".into(),
-        s(&wav).into(),
-        "--pal".into(),
-        s(&pal2).into(),
-    ]);
-    run(v, "at least 3");
+    run(
+        with(&[("--txy", &txy), ("--wav", &wav), ("--pal", &pal2)]),
+        "at least 3",
+    );
     // A malformed .txy: 16 columns on line 3.
     let text = std::fs::read_to_string(&txy).unwrap();
     let mut lines: Vec<String> = text.lines().map(String::from).collect();
@@ -537,39 +518,23 @@ fn bad_input_exits_2_without_output() {
     lines[2].truncate(cut);
     let bad_txy = w.join("tp001.txy");
     std::fs::write(&bad_txy, lines.join("\n")).unwrap();
-    let mut v = base(&[]);
-    v.extend([
-        "--txy".into(),
-        s(&bad_txy).into(),
-        "--wav".into(),
-        s(&wav).into(),
-        "--pal".into(),
-        s(&pal).into(),
-    ]);
-    run(v, ":3: expected 17 columns, found 16");
+    run(
+        with(&[("--txy", &bad_txy), ("--wav", &wav), ("--pal", &pal)]),
+        ":3: expected 17 columns, found 16",
+    );
     // Not an inversion result.
     let not_est = w.join("not.json");
     std::fs::write(&not_est, "{\"hello\": 1}").unwrap();
-    let mut v = base(&[]);
-    v.extend([
-        "--txy".into(),
-        s(&txy).into(),
-        "--estimate".into(),
-        s(&not_est).into(),
-    ]);
-    run(v, "not a `vtinv invert --out` result");
+    run(
+        with(&[("--txy", &txy), ("--estimate", &not_est)]),
+        "not a `vtinv invert --out` result",
+    );
     // Neither --txy nor --dir; --out-csv with one task.
     run(base(&[]), "give --txy FILE");
-    let mut v = base(&[]);
-    v.extend([
-        "--txy".into(),
-        s(&txy).into(),
-        "--wav".into(),
-        s(&wav).into(),
-        "--out-csv".into(),
-        s(&csv).into(),
-    ]);
-    run(v, "--out-csv goes with --dir");
+    run(
+        with(&[("--txy", &txy), ("--wav", &wav), ("--out-csv", &csv)]),
+        "--out-csv goes with --dir",
+    );
 }
 
 #[test]
