@@ -16,7 +16,8 @@ pub fn signed_distance(wall: &Wall, p: V2) -> (f64, V2) {
             V2::new(0.0, 1.0)
         }
     };
-    let mut best = (f64::INFINITY, V2::zeros(), V2::new(0.0, 1.0));
+    // Closest segment by squared distance; the normal is worked out for the winner only.
+    let mut best = (f64::INFINITY, 0usize, 0.0f64, V2::zeros());
     for i in 0..pts.len() - 1 {
         let (a, b) = (pts[i], pts[i + 1]);
         let e = b - a;
@@ -27,19 +28,21 @@ pub fn signed_distance(wall: &Wall, p: V2) -> (f64, V2) {
             0.0
         };
         let c = a + e * s;
-        let dist = (p - c).norm();
-        if dist < best.0 {
-            // At a vertex the side is decided by the average of the adjacent normals.
-            let normal = if s <= 0.0 && i > 0 {
-                (left_normal(i - 1) + left_normal(i)).normalize()
-            } else if s >= 1.0 && i + 2 < pts.len() {
-                (left_normal(i) + left_normal(i + 1)).normalize()
-            } else {
-                left_normal(i)
-            };
-            best = (dist, c, normal);
+        let dist2 = (p - c).norm_squared();
+        if dist2 < best.0 {
+            best = (dist2, i, s, c);
         }
     }
+    let (dist2, i, s, c) = best;
+    // At a vertex the side is decided by the average of the adjacent normals.
+    let normal = if s <= 0.0 && i > 0 {
+        (left_normal(i - 1) + left_normal(i)).normalize()
+    } else if s >= 1.0 && i + 2 < pts.len() {
+        (left_normal(i) + left_normal(i + 1)).normalize()
+    } else {
+        left_normal(i)
+    };
+    let best = (dist2.sqrt(), c, normal);
     let (dist, c, normal) = best;
     let sign = if (p - c).dot(&normal) >= 0.0 {
         1.0

@@ -86,16 +86,70 @@ struct FibreNodes {
     slots: Vec<BlockSlot>,
 }
 
+/// Slots of the tissue terms (links, meshes, node diagonals) in one pattern.
+#[derive(Debug, Clone)]
+struct TissueSlots {
+    link: Vec<[BlockSlot; 4]>,
+    hex: Vec<Vec<BlockSlot>>,
+    diag: Vec<BlockSlot>,
+}
+
+impl TissueSlots {
+    fn new(body: &Body, dofs: &DofMap, pattern: &Pattern) -> TissueSlots {
+        let slot = |a: usize, b: usize| {
+            pattern
+                .slot(dofs.target[a].reduced, dofs.target[b].reduced)
+                .expect("pair registered in the pattern")
+        };
+        TissueSlots {
+            link: body
+                .links
+                .iter()
+                .map(|l| {
+                    [
+                        slot(l.a, l.a),
+                        slot(l.b, l.b),
+                        slot(l.a, l.b),
+                        slot(l.b, l.a),
+                    ]
+                })
+                .collect(),
+            hex: body
+                .hexes
+                .iter()
+                .map(|h| h.iter().flat_map(|&a| h.iter().map(move |&b| (a, b))))
+                .map(|pairs| pairs.map(|(a, b)| slot(a, b)).collect())
+                .collect(),
+            diag: (0..body.rest.len()).map(|n| slot(n, n)).collect(),
+        }
+    }
+}
+
+/// Which tangent a matrix evaluation assembles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tangent {
+    /// Every term, on [`System::pattern`] (statics, Jacobians: Newton needs it exactly).
+    Full,
+    /// Without the muscle units' stiffness, on the sparser [`System::tissue_pattern`]. In a
+    /// time step the matrix is dominated by the tissue's damping 11hB/6 (a muscle's
+    /// dT/dL is a few percent of it), while the muscle chains couple whole fibres of nodes
+    /// and make the Cholesky factor about half again as dense; a modified Newton step does
+    /// better with the cheaper matrix.
+    Tissue,
+}
+
 /// The assembled-system view of a body: reduction, pattern and precomputed slots.
 #[derive(Debug, Clone)]
 pub struct System {
     pub dofs: DofMap,
+    /// Pattern of the full tangent: tissue plus the muscle chains.
     pub pattern: Pattern,
-    link_slots: Vec<[BlockSlot; 4]>,
-    hex_slots: Vec<Vec<BlockSlot>>,
+    /// Pattern of the tissue tangent (links, meshes, contact, condyle): see [`Tangent`].
+    pub tissue_pattern: Pattern,
+    full_slots: TissueSlots,
+    tissue_slots: TissueSlots,
     segments: Vec<Segment>,
     fibre_nodes: Vec<FibreNodes>,
-    diag_slots: Vec<BlockSlot>,
     /// Reduced nodes whose z is pinned (midsagittal).
     pinned: Vec<usize>,
     /// Tongue nodes checked for contact with the shell.
@@ -157,37 +211,26 @@ impl System {
                 seg_coeffs.push((fi, k, coeffs));
             }
         }
+        let tissue_pairs: BTreeSet<(usize, usize)> = body
+            .links
+            .iter()
+            .map(|l| (l.a.min(l.b), l.a.max(l.b)))
+            .chain(
+                body.hexes
+                    .iter()
+                    .flat_map(|h| h.iter().flat_map(move |&a| h.iter().map(move |&b| (a, b))))
+                    .map(|(a, b)| (a.min(b), a.max(b))),
+            )
+            .collect();
         let pattern = Pattern::new(&dofs, &pairs);
+        let tissue_pattern = Pattern::new(&dofs, &tissue_pairs);
+        let full_slots = TissueSlots::new(body, &dofs, &pattern);
+        let tissue_slots = TissueSlots::new(body, &dofs, &tissue_pattern);
         let slot = |a: usize, b: usize| {
             pattern
                 .slot(dofs.target[a].reduced, dofs.target[b].reduced)
                 .expect("pair registered in the pattern")
         };
-        let link_slots = body
-            .links
-            .iter()
-            .map(|l| {
-                [
-                    slot(l.a, l.a),
-                    slot(l.b, l.b),
-                    slot(l.a, l.b),
-                    slot(l.b, l.a),
-                ]
-            })
-            .collect();
-        let hex_slots = body
-            .hexes
-            .iter()
-            .map(|h| {
-                let mut v = Vec::with_capacity(64);
-                for &a in h {
-                    for &b in h {
-                        v.push(slot(a, b));
-                    }
-                }
-                v
-            })
-            .collect();
         let segments = seg_coeffs
             .into_iter()
             .map(|(fibre, index, coeffs)| {
@@ -217,7 +260,6 @@ impl System {
                 FibreNodes { nodes, slots }
             })
             .collect();
-        let diag_slots = (0..body.rest.len()).map(|n| slot(n, n)).collect();
         let pinned = dofs
             .representative
             .iter()
@@ -231,11 +273,11 @@ impl System {
         System {
             dofs,
             pattern,
-            link_slots,
-            hex_slots,
+            tissue_pattern,
+            full_slots,
+            tissue_slots,
             segments,
             fibre_nodes,
-            diag_slots,
             pinned,
             contact_nodes,
         }
@@ -257,8 +299,43 @@ impl System {
         maxwell_out: &mut [f64],
         fibre_length_out: &mut [f64],
         force: &mut [V3],
-        mut matrix: Option<(&mut MatrixValues, MatrixCoefficients)>,
+        matrix: Option<(&mut MatrixValues, MatrixCoefficients)>,
     ) -> EvalDiagnostics {
+        self.evaluate_with(
+            body,
+            x,
+            v,
+            activations,
+            maxwell,
+            maxwell_out,
+            fibre_length_out,
+            force,
+            matrix,
+            Tangent::Full,
+        )
+    }
+
+    /// [`System::evaluate`] with the choice of tangent; with [`Tangent::Tissue`] the matrix
+    /// must be on [`System::tissue_pattern`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn evaluate_with(
+        &self,
+        body: &Body,
+        x: &[V3],
+        v: Option<&[V3]>,
+        activations: &[f64],
+        maxwell: Option<MaxwellStep<'_>>,
+        maxwell_out: &mut [f64],
+        fibre_length_out: &mut [f64],
+        force: &mut [V3],
+        mut matrix: Option<(&mut MatrixValues, MatrixCoefficients)>,
+        tangent: Tangent,
+    ) -> EvalDiagnostics {
+        let slots = match tangent {
+            Tangent::Full => &self.full_slots,
+            Tangent::Tissue => &self.tissue_slots,
+        };
+        let muscle_tangent = tangent == Tangent::Full;
         force.iter_mut().for_each(|f| *f = V3::zeros());
         let mut diag = EvalDiagnostics::default();
         let tz = |n: usize| self.dofs.target[n].z_sign;
@@ -267,7 +344,7 @@ impl System {
             if c.mass != 0.0 {
                 for (n, &mass) in body.mass.iter().enumerate() {
                     m.add_at(
-                        self.diag_slots[n],
+                        slots.diag[n],
                         &(Matrix3::identity() * (c.mass * mass)),
                         tz(n),
                         tz(n),
@@ -299,7 +376,7 @@ impl System {
                 };
                 let block = uu * (c.stiffness * l.stiffness + c.damping * l.viscosity)
                     + (Matrix3::identity() - uu) * (c.stiffness * geometric);
-                let s = &self.link_slots[li];
+                let s = &slots.link[li];
                 let (sa, sb) = (tz(l.a), tz(l.b));
                 m.add_at(s[0], &block, sa, sa);
                 m.add_at(s[1], &block, sb, sb);
@@ -323,7 +400,7 @@ impl System {
                 force[h[k]] -= grad[k] * pressure;
             }
             if let Some((m, c)) = matrix.as_mut() {
-                let s = &self.hex_slots[j];
+                let s = &slots.hex[j];
                 if exact {
                     // Second-order part of the penalty, p d2V/dX2 (indefinite in general).
                     hex_volume_hessian(&xs, &mut hess);
@@ -388,7 +465,7 @@ impl System {
             let fnodes = &self.fibre_nodes[fi];
             let mut grad = [V3::zeros(); 24];
             let grad: &mut [V3] = &mut grad[..fnodes.nodes.len().min(24)];
-            let track_grad = matrix.is_some() && fnodes.nodes.len() <= 24;
+            let track_grad = muscle_tangent && matrix.is_some() && fnodes.nodes.len() <= 24;
             for k in 0..n_anchor - 1 {
                 let d = pts[k + 1] - pts[k];
                 let len = d.norm();
@@ -407,7 +484,7 @@ impl System {
                         }
                     }
                 }
-                if let Some((m, cf)) = matrix.as_mut() {
+                if let (Some((m, cf)), true) = (matrix.as_mut(), muscle_tangent) {
                     // Geometric part T (I - u u^T) / l of this segment.
                     let uu = u * u.transpose();
                     let block =
@@ -453,7 +530,7 @@ impl System {
                 force[n] += nn * (params::CONTACT_STIFFNESS * depth);
                 if let Some((m, c)) = matrix.as_mut() {
                     m.add_at(
-                        self.diag_slots[n],
+                        slots.diag[n],
                         &(nn * nn.transpose() * (c.stiffness * params::CONTACT_STIFFNESS)),
                         tz(n),
                         tz(n),
@@ -475,7 +552,7 @@ impl System {
                     block[(0, 0)] -= gap * body.condyle_path_curvature(side, x[n].x);
                 }
                 m.add_at(
-                    self.diag_slots[n],
+                    slots.diag[n],
                     &(block * (c.stiffness * params::CONDYLE_STIFFNESS)),
                     tz(n),
                     tz(n),
@@ -486,7 +563,7 @@ impl System {
             // Pinned midsagittal z: a unit-scaled diagonal keeps the matrix definite.
             for &r in &self.pinned {
                 let n = self.dofs.representative[r];
-                let s = self.diag_slots[n];
+                let s = slots.diag[n];
                 let xx = m.values[s.base as usize];
                 m.values[s.base as usize + 2 * s.stride as usize + 2] = xx.max(1.0);
             }

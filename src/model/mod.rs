@@ -24,6 +24,7 @@ pub mod volume;
 
 pub mod lips;
 pub mod render;
+pub mod rigid;
 mod simulate;
 mod statics;
 pub mod tract;

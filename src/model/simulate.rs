@@ -9,7 +9,8 @@
 //! Cholesky whose symbolic part was computed once.
 
 use super::assembly::{MatrixValues, SpdSolver};
-use super::forces::{MatrixCoefficients, MaxwellStep};
+use super::forces::{MatrixCoefficients, MaxwellStep, Tangent};
+use super::rigid::RigidGroup;
 use super::{Map, Model, ModelError, V3};
 
 /// Settings of the time integrator.
@@ -20,13 +21,23 @@ pub struct SimulatorSettings {
     pub step_s: f64,
     /// Newton iterations per step at most.
     pub max_newton_iterations: usize,
-    /// Stop Newton when the largest update is below this (cm).
+    /// Stop Newton when the estimated distance of the iterate to the exact solution of the
+    /// step's equations is below this (cm): the largest update times eta = theta / (1 -
+    /// theta), theta the observed contraction of successive updates (the previous step's for
+    /// the first update), as in Hairer & Wanner's stiff integrators. 1 um is two orders
+    /// below the trajectory's time-discretisation error at the default step.
     pub newton_tolerance_cm: f64,
     /// A reused factorisation is refreshed when an iteration shrinks the update by less
     /// than this factor...
     pub min_contraction: f64,
     /// ... or after this many steps in any case.
     pub max_steps_per_factorisation: usize,
+    /// Solve with a reused factorisation in the co-rotated frame of the bones (see
+    /// [`super::rigid`]): without it a turning jaw forces a refactorisation every few steps.
+    pub corotate_reused_factor: bool,
+    /// The step matrix's tangent: [`Tangent::Tissue`] (default, cheaper factorisation) or
+    /// [`Tangent::Full`] (the reference).
+    pub tangent: Tangent,
 }
 
 impl Default for SimulatorSettings {
@@ -34,9 +45,11 @@ impl Default for SimulatorSettings {
         SimulatorSettings {
             step_s: 0.002,
             max_newton_iterations: 4,
-            newton_tolerance_cm: 1e-5,
+            newton_tolerance_cm: 1e-4,
             min_contraction: 0.5,
             max_steps_per_factorisation: 25,
+            corotate_reused_factor: true,
+            tangent: Tangent::Tissue,
         }
     }
 }
@@ -64,6 +77,10 @@ pub struct StepReport {
     pub newton_iterations: usize,
     /// Largest Newton update of the last iteration (cm).
     pub last_update_cm: f64,
+    /// Estimated distance of the accepted iterate to the exact step solution (cm).
+    pub newton_error_cm: f64,
+    /// Whether that estimate met the tolerance within the iteration budget.
+    pub converged: bool,
     pub contacts: usize,
     pub max_penetration_cm: f64,
     /// Numeric factorisations done in this step (0 when the last one was reused).
@@ -108,6 +125,12 @@ pub struct Simulator {
     solver: SpdSolver,
     factor_valid: bool,
     steps_since_factor: usize,
+    rigid: [RigidGroup; 2],
+    /// Reduced positions at which the current factorisation was assembled.
+    q_factor: Vec<f64>,
+    /// Last observed eta = theta / (1 - theta) of the Newton iteration (see
+    /// [`SimulatorSettings::newton_tolerance_cm`]).
+    newton_rate: f64,
 }
 
 impl Simulator {
@@ -131,6 +154,10 @@ impl Simulator {
         sys.dofs.restrict(x0, &mut q0);
         let nn = model.body.rest.len();
         let nf = model.body.fibres.len();
+        let step_pattern = match settings.tangent {
+            Tangent::Full => &sys.pattern,
+            Tangent::Tissue => &sys.tissue_pattern,
+        };
         let fibre_length: Vec<f64> = model
             .body
             .fibres
@@ -159,10 +186,13 @@ impl Simulator {
             q_before: vec![0.0; nr],
             maxwell_new: vec![0.0; nf],
             length_new: vec![0.0; nf],
-            matrix: MatrixValues::zeros(&sys.pattern),
-            solver: SpdSolver::new(&sys.pattern),
+            matrix: MatrixValues::zeros(step_pattern),
+            solver: SpdSolver::new(step_pattern),
             factor_valid: false,
             steps_since_factor: 0,
+            rigid: RigidGroup::of_body(&sys.dofs),
+            q_factor: vec![0.0; nr],
+            newton_rate: 1.0,
         })
     }
 
@@ -222,7 +252,7 @@ impl Simulator {
             // iterations and steps until the iteration stops contracting fast.
             let refactor = !self.factor_valid
                 || self.steps_since_factor >= self.settings.max_steps_per_factorisation;
-            let diag = sys.evaluate(
+            let diag = sys.evaluate_with(
                 &body,
                 &self.x,
                 Some(&self.vel),
@@ -236,6 +266,7 @@ impl Simulator {
                 } else {
                     None
                 },
+                self.settings.tangent,
             );
             for n in 0..self.x.len() {
                 let acc = (self.x[n] * 2.0 - x0[n] * 5.0 + x1[n] * 4.0 - x2[n]) / (h * h);
@@ -251,6 +282,7 @@ impl Simulator {
                 self.factor_valid = false;
                 last_update_reused_factor = false;
                 report.newton_iterations = iter + 1;
+                previous_update = f64::INFINITY;
                 continue;
             }
             previous_residual = residual;
@@ -269,8 +301,23 @@ impl Simulator {
                 self.factor_valid = true;
                 self.steps_since_factor = 0;
                 report.factorisations += 1;
+                self.q_factor.copy_from_slice(&self.q_new);
             }
-            self.solver.solve_in_place(&mut self.rhs);
+            if !refactor && self.settings.corotate_reused_factor {
+                // A ~ T A0 T^T with T the bones' rotations since A0 was assembled, so
+                // A^-1 r ~ T A0^-1 T^T r.
+                let mut theta = [0.0; 2];
+                for (g, group) in self.rigid.iter().enumerate() {
+                    theta[g] = group.rotation_from(&self.q_factor, &self.q_new);
+                    group.rotate(&mut self.rhs, -theta[g]);
+                }
+                self.solver.solve_in_place(&mut self.rhs);
+                for (g, group) in self.rigid.iter().enumerate() {
+                    group.rotate(&mut self.rhs, theta[g]);
+                }
+            } else {
+                self.solver.solve_in_place(&mut self.rhs);
+            }
             self.q_before.copy_from_slice(&self.q_new);
             last_update_reused_factor = !refactor;
             let mut largest: f64 = 0.0;
@@ -278,6 +325,7 @@ impl Simulator {
                 self.q_new[i] += self.rhs[i];
                 largest = largest.max(self.rhs[i].abs());
             }
+
             report.newton_iterations = iter + 1;
             report.last_update_cm = largest;
             report.contacts = diag.contacts;
@@ -288,7 +336,27 @@ impl Simulator {
                     reason: "non-finite update".into(),
                 });
             }
-            if largest < self.settings.newton_tolerance_cm {
+            let tol = self.settings.newton_tolerance_cm;
+            let eta = if previous_update.is_finite() {
+                let theta = largest / previous_update;
+                if theta < 1.0 {
+                    self.newton_rate = theta / (1.0 - theta);
+                    self.newton_rate
+                } else {
+                    f64::INFINITY
+                }
+            } else {
+                // First update of the step (or after a refactorisation): the rate seen
+                // before, raised towards 1 for caution; never trusted for a large update.
+                if largest > 10.0 * tol {
+                    f64::INFINITY
+                } else {
+                    self.newton_rate.max(1e-3).powf(0.8)
+                }
+            };
+            report.newton_error_cm = eta * largest;
+            if report.newton_error_cm <= tol {
+                report.converged = true;
                 break;
             }
             if !refactor && largest > self.settings.min_contraction * previous_update {
@@ -296,7 +364,7 @@ impl Simulator {
             }
             previous_update = largest;
         }
-        if report.last_update_cm >= self.settings.newton_tolerance_cm {
+        if !report.converged {
             // Not converged within the iteration budget: refresh the matrix next step.
             self.factor_valid = false;
         }
