@@ -1,7 +1,10 @@
 //! Forward-model speed: `cargo bench --bench simulate`.
 //!
-//! * `dynamics/ggp_sg_200ms`: 200 ms of GGp + SG activity at the default 2 ms step; the
-//!   simulated-seconds-per-wall-second ratio is 0.2 s divided by the reported time.
+//! * `dynamics/ggp_sg_1s`: 1 s of GGp + SG activity (a step onset at t = 0, the hardest
+//!   case for the step solver) at the default 2 ms step; x real time is 1 s divided by the
+//!   reported time.
+//! * `dynamics/ggp_sg_1s_reference_solver`: the same with the reference step solver (full
+//!   tangent refactorised every iteration, no co-rotation or mirror halving), for the ratio.
 //! * `static/ggp_half`: one static equilibrium (GGp = 0.5) from the rest shape.
 //! * `articulate/aiu_1s_with_synthesis`: a 1 s /a/-/i/-/u/ target sequence driven by the
 //!   controller, area functions every 10 ms and the synthesis of the sound; x real time is
@@ -22,13 +25,25 @@ fn bench(c: &mut Criterion) {
         .unwrap();
     let mut group = c.benchmark_group("dynamics");
     group.sample_size(10);
-    group.bench_function("ggp_sg_200ms", |b| {
+    let one_second = |settings: SimulatorSettings| {
+        let mut sim = Simulator::new(&model, settings).unwrap();
+        for _ in 0..(1.0 / settings.step_s).round() as usize {
+            sim.step(&map).unwrap();
+        }
+        sim.positions()[0]
+    };
+    group.bench_function("ggp_sg_1s", |b| {
+        b.iter(|| one_second(SimulatorSettings::default()))
+    });
+    group.bench_function("ggp_sg_1s_reference_solver", |b| {
         b.iter(|| {
-            let mut sim = Simulator::new(&model, SimulatorSettings::default()).unwrap();
-            for _ in 0..100 {
-                sim.step(&map).unwrap();
-            }
-            sim.positions()[0]
+            one_second(SimulatorSettings {
+                tangent: vtinv::model::forces::Tangent::Full,
+                corotate_reused_factor: false,
+                mirror_halving: false,
+                max_steps_per_factorisation: 0,
+                ..Default::default()
+            })
         })
     });
     group.finish();

@@ -599,3 +599,168 @@ fn static_equilibrium_agrees_with_long_integration() {
         "static and long integration differ by {diff} cm"
     );
 }
+
+/// Reduced evaluation vs the full network projected: same sums in another order.
+const REDUCED_EVALUATION_REL_TOL: f64 = 1e-11;
+/// Fast step solver (co-rotated reused factorisation, tissue tangent, mirror halving,
+/// default Newton tolerance) vs the reference one (full tangent assembled and factorised at
+/// every iteration, converged to 1e-10 cm), on the same 2 ms steps (cm).
+const FAST_STEP_SOLVER_TOL_CM: f64 = 0.01;
+
+#[test]
+fn reduced_evaluation_matches_the_full_network_projected() {
+    use vtinv::model::forces::Tangent;
+    let m = model();
+    let sys = &m.system;
+    let body = &m.body;
+    let (half, all) = sys.element_counts();
+    println!(
+        "elements evaluated (links, meshes, units, contact nodes, condyles): {half:?} of {all:?}"
+    );
+    assert!(
+        half[0] * 10 < all[0] * 6 && half[1] * 2 == all[1],
+        "mirror halving is not active"
+    );
+    // A deformed, moving symmetric state.
+    let map = m
+        .map_from_pairs(&[("GGp".into(), 1.0), ("SG".into(), 0.8), ("MH".into(), 0.5)])
+        .unwrap();
+    let mut sim = Simulator::new(&m, SimulatorSettings::default()).unwrap();
+    for _ in 0..250 {
+        sim.step(&map).unwrap();
+    }
+    let x = sim.positions().to_vec();
+    let v = sim.velocities();
+    let nf = body.fibres.len();
+    let nr = 3 * sys.dofs.n_reduced();
+    let (mut mo, mut lo) = (vec![0.0; nf], vec![0.0; nf]);
+    let h = 0.002;
+    let coeffs = MatrixCoefficients {
+        mass: 2.0 / (h * h),
+        damping: 11.0 / (6.0 * h),
+        stiffness: 1.0,
+        exact_geometric: false,
+    };
+    for (tangent, pattern) in [
+        (Tangent::Full, &sys.pattern),
+        (Tangent::Tissue, &sys.tissue_pattern),
+    ] {
+        let mut full = vec![V3::zeros(); x.len()];
+        let mut projected = vec![0.0; nr];
+        let mut reduced = vec![0.0; nr];
+        let mut a_full = MatrixValues::zeros(pattern);
+        let mut a_half = MatrixValues::zeros(pattern);
+        let d_full = sys.evaluate_with(
+            body,
+            &x,
+            Some(&v),
+            &map,
+            None,
+            &mut mo,
+            &mut lo,
+            &mut full,
+            Some((&mut a_full, coeffs)),
+            tangent,
+        );
+        let d_half = sys.evaluate_reduced(
+            body,
+            &x,
+            Some(&v),
+            &map,
+            None,
+            &mut mo,
+            &mut lo,
+            &mut reduced,
+            Some((&mut a_half, coeffs)),
+            tangent,
+        );
+        sys.dofs.project_forces(&full, &mut projected);
+        let max_diff = |a: &[f64], b: &[f64]| {
+            let scale = a.iter().map(|v| v.abs()).fold(0.0f64, f64::max);
+            let diff = a
+                .iter()
+                .zip(b)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0f64, f64::max);
+            diff / scale
+        };
+        let df = max_diff(&projected, &reduced);
+        let dm = max_diff(&a_full.values, &a_half.values);
+        println!(
+            "{tangent:?}: force rel diff {df:.2e}, matrix rel diff {dm:.2e}, contacts {} / {}",
+            d_full.contacts, d_half.contacts
+        );
+        assert!(df < REDUCED_EVALUATION_REL_TOL && dm < REDUCED_EVALUATION_REL_TOL);
+        assert_eq!(d_full.contacts, d_half.contacts);
+    }
+}
+
+#[test]
+fn fast_step_solver_agrees_with_the_reference_solver() {
+    use vtinv::model::forces::Tangent;
+    let m = model();
+    let full = m
+        .map_from_pairs(&[("GGp".into(), 0.8), ("SG".into(), 0.5), ("HG".into(), 0.1)])
+        .unwrap();
+    let run = |settings: SimulatorSettings| -> (Vec<Vec<V3>>, usize) {
+        let mut sim = Simulator::new(&m, settings).unwrap();
+        let mut frames = Vec::new();
+        let mut factorisations = 0;
+        for k in 0..150 {
+            // A 40 ms raised-cosine onset, then held: a jaw and tongue movement with
+            // rotation of the bones.
+            let t = (k + 1) as f64 * settings.step_s;
+            let g = if t < 0.04 {
+                0.5 * (1.0 - (std::f64::consts::PI * t / 0.04).cos())
+            } else {
+                1.0
+            };
+            let map: Vec<f64> = full.iter().map(|a| a * g).collect();
+            factorisations += sim.step(&map).unwrap().factorisations;
+            frames.push(sim.positions().to_vec());
+        }
+        (frames, factorisations)
+    };
+    let reference = SimulatorSettings {
+        tangent: Tangent::Full,
+        corotate_reused_factor: false,
+        mirror_halving: false,
+        max_steps_per_factorisation: 0,
+        newton_tolerance_cm: 1e-10,
+        max_newton_iterations: 40,
+        ..Default::default()
+    };
+    let (slow, slow_f) = run(reference);
+    let err = |fast: &[Vec<V3>]| {
+        slow.iter()
+            .zip(fast)
+            .map(|(a, b)| {
+                a.iter()
+                    .zip(b)
+                    .map(|(p, q)| (p - q).norm())
+                    .fold(0.0f64, f64::max)
+            })
+            .fold(0.0f64, f64::max)
+    };
+    let (fast, fast_f) = run(SimulatorSettings::default());
+    let tighter = SimulatorSettings {
+        newton_tolerance_cm: SimulatorSettings::default().newton_tolerance_cm / 10.0,
+        ..Default::default()
+    };
+    let (fast_tight, _) = run(tighter);
+    let (e, e_tight) = (err(&fast), err(&fast_tight));
+    println!(
+        "fast vs reference step solver: {e:.2e} cm (tolerance / 10: {e_tight:.2e} cm), \
+         factorisations {fast_f} vs {slow_f}"
+    );
+    assert!(e < FAST_STEP_SOLVER_TOL_CM, "{e} cm");
+    // The difference is the Newton tolerance's doing, not a different discretisation.
+    assert!(
+        e_tight < e / 3.0,
+        "tolerance / 10 gives {e_tight} cm vs {e} cm"
+    );
+    assert!(
+        fast_f * 4 < slow_f,
+        "the fast solver should reuse its factorisations"
+    );
+}

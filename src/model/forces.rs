@@ -12,7 +12,7 @@ use nalgebra::Matrix3;
 
 use super::assembly::{BlockSlot, DofMap, MatrixValues, Pattern};
 use super::contact::signed_distance;
-use super::mesh::{Body, RAYS, RINGS, TONGUE_NODES, V2, V3};
+use super::mesh::{Body, Fibre, RAYS, RINGS, TONGUE_NODES, V2, V3};
 use super::params;
 use super::volume::{hex_volume_gradient, hex_volume_hessian};
 
@@ -138,6 +138,174 @@ pub enum Tangent {
     Tissue,
 }
 
+/// Where an evaluation accumulates node forces.
+trait ForceSink {
+    fn add(&mut self, node: usize, f: V3);
+}
+
+/// Forces on every node of the full network.
+struct FullForces<'a>(&'a mut [V3]);
+
+impl ForceSink for FullForces<'_> {
+    #[inline]
+    fn add(&mut self, node: usize, f: V3) {
+        self.0[node] += f;
+    }
+}
+
+/// Forces projected on reduced coordinates as they are accumulated (P^T f).
+struct ReducedForces<'a> {
+    dofs: &'a DofMap,
+    out: &'a mut [f64],
+}
+
+impl ForceSink for ReducedForces<'_> {
+    #[inline]
+    fn add(&mut self, node: usize, f: V3) {
+        let t = self.dofs.target[node];
+        let r = 3 * t.reduced;
+        self.out[r] += f.x;
+        self.out[r + 1] += f.y;
+        self.out[r + 2] += t.z_sign * f.z;
+    }
+}
+
+/// The configuration an evaluation reads.
+#[derive(Clone, Copy)]
+struct EvalInputs<'a> {
+    body: &'a Body,
+    x: &'a [V3],
+    v: Option<&'a [V3]>,
+    activations: &'a [f64],
+    maxwell: Option<MaxwellStep<'a>>,
+}
+
+/// The elements an evaluation visits, each with a weight: all of them with weight 1, or
+/// one of each mirror pair with weight 2 and the self-mirror ones with weight 1 (on a
+/// symmetric configuration a mirror pair contributes twice the same to reduced forces).
+#[derive(Debug, Clone)]
+struct ElementSet {
+    links: Vec<(usize, f64)>,
+    hexes: Vec<(usize, f64)>,
+    fibres: Vec<(usize, f64)>,
+    contact_nodes: Vec<(usize, f64)>,
+    condyles: Vec<(usize, f64)>,
+}
+
+impl ElementSet {
+    fn all(body: &Body, contact_nodes: &[usize]) -> ElementSet {
+        let ones = |n: usize| (0..n).map(|i| (i, 1.0)).collect();
+        ElementSet {
+            links: ones(body.links.len()),
+            hexes: ones(body.hexes.len()),
+            fibres: ones(body.fibres.len()),
+            contact_nodes: contact_nodes.iter().map(|&n| (n, 1.0)).collect(),
+            condyles: ones(2),
+        }
+    }
+
+    /// Pair every element with its mirror image; None if some element has none (a body
+    /// that is not exactly symmetric).
+    fn half(body: &Body, contact_nodes: &[usize]) -> Option<ElementSet> {
+        let mirror = &body.mirror;
+        // Keep element i if it is its own mirror (weight 1) or the first of its pair (2).
+        let pick = |keys: Vec<Vec<usize>>, mirrored: &dyn Fn(&[usize]) -> Vec<usize>| {
+            let index: std::collections::HashMap<&Vec<usize>, usize> =
+                keys.iter().enumerate().map(|(i, k)| (k, i)).collect();
+            let mut out = Vec::new();
+            for (i, k) in keys.iter().enumerate() {
+                let m = index.get(&mirrored(k))?;
+                if *m == i {
+                    out.push((i, 1.0));
+                } else if i < *m {
+                    out.push((i, 2.0));
+                }
+            }
+            Some(out)
+        };
+        let sorted = |mut v: Vec<usize>| {
+            v.sort_unstable();
+            v
+        };
+        let link_keys = body.links.iter().map(|l| sorted(vec![l.a, l.b])).collect();
+        let links = pick(link_keys, &|k: &[usize]| {
+            sorted(k.iter().map(|&n| mirror[n]).collect())
+        })?;
+        let hex_keys = body.hexes.iter().map(|h| sorted(h.to_vec())).collect();
+        let hexes = pick(hex_keys, &|k: &[usize]| {
+            sorted(k.iter().map(|&n| mirror[n]).collect())
+        })?;
+        // A muscle unit is mirrored by mirroring its anchors (nodes, weights and offsets),
+        // possibly in reverse order (a transversus unit crosses the midline).
+        let anchor_key = |a: &super::mesh::Anchor, mirrored: bool| -> Vec<u64> {
+            // A midline anchor averages left and right nodes: compare as a set.
+            let mut pairs: Vec<(usize, u64)> = a
+                .nodes
+                .iter()
+                .map(|&(n, w)| (if mirrored { mirror[n] } else { n }, w.to_bits()))
+                .collect();
+            pairs.sort_unstable();
+            let mut k: Vec<u64> = pairs.iter().flat_map(|&(n, w)| [n as u64, w]).collect();
+            let z = if mirrored { -a.offset.z } else { a.offset.z };
+            k.extend([
+                a.offset.x.to_bits(),
+                a.offset.y.to_bits(),
+                (z + 0.0).to_bits(),
+            ]);
+            k
+        };
+        let fibre_key = |f: &Fibre, mirrored: bool, reversed: bool| -> Vec<u64> {
+            let mut k = vec![f.muscle as u64, f.weight.to_bits()];
+            let anchors: Vec<&super::mesh::Anchor> = if reversed {
+                f.anchors.iter().rev().collect()
+            } else {
+                f.anchors.iter().collect()
+            };
+            for a in anchors {
+                k.extend(anchor_key(a, mirrored));
+                k.push(u64::MAX);
+            }
+            k
+        };
+        let fibre_index: std::collections::HashMap<Vec<u64>, usize> = body
+            .fibres
+            .iter()
+            .enumerate()
+            .map(|(i, f)| (fibre_key(f, false, false), i))
+            .collect();
+        let mut fibres = Vec::new();
+        for (i, f) in body.fibres.iter().enumerate() {
+            let m = fibre_index
+                .get(&fibre_key(f, true, false))
+                .or_else(|| fibre_index.get(&fibre_key(f, true, true)))?;
+            if *m == i {
+                fibres.push((i, 1.0));
+            } else if i < *m {
+                fibres.push((i, 2.0));
+            }
+        }
+        let plane_size = RAYS * RINGS;
+        let contact_nodes = contact_nodes
+            .iter()
+            .filter_map(|&n| match n / plane_size {
+                0 => None,
+                1 => Some((n, 1.0)),
+                _ => Some((n, 2.0)),
+            })
+            .collect();
+        if body.mirror[body.condyles[0]] != body.condyles[1] {
+            return None;
+        }
+        Some(ElementSet {
+            links,
+            hexes,
+            fibres,
+            contact_nodes,
+            condyles: vec![(1, 2.0)],
+        })
+    }
+}
+
 /// The assembled-system view of a body: reduction, pattern and precomputed slots.
 #[derive(Debug, Clone)]
 pub struct System {
@@ -154,6 +322,11 @@ pub struct System {
     pinned: Vec<usize>,
     /// Tongue nodes checked for contact with the shell.
     contact_nodes: Vec<usize>,
+    /// Index of each muscle unit's first segment in `segments`.
+    first_segment: Vec<usize>,
+    all_elements: ElementSet,
+    /// None when the body is not exactly mirror-symmetric.
+    half_elements: Option<ElementSet>,
 }
 
 impl System {
@@ -269,7 +442,15 @@ impl System {
             .collect();
         let contact_nodes = (0..TONGUE_NODES)
             .filter(|n| n % RINGS >= CONTACT_FIRST_RING)
-            .collect();
+            .collect::<Vec<usize>>();
+        let mut first_segment = Vec::with_capacity(body.fibres.len());
+        let mut next = 0;
+        for f in &body.fibres {
+            first_segment.push(next);
+            next += f.anchors.len() - 1;
+        }
+        let all_elements = ElementSet::all(body, &contact_nodes);
+        let half_elements = ElementSet::half(body, &contact_nodes);
         System {
             dofs,
             pattern,
@@ -280,6 +461,9 @@ impl System {
             fibre_nodes,
             pinned,
             contact_nodes,
+            first_segment,
+            all_elements,
+            half_elements,
         }
     }
 
@@ -315,6 +499,22 @@ impl System {
         )
     }
 
+    /// Elements visited by [`System::evaluate_reduced`] and by a full evaluation (links,
+    /// meshes, muscle units, contact nodes, condyles).
+    pub fn element_counts(&self) -> ([usize; 5], [usize; 5]) {
+        let count = |e: &ElementSet| {
+            [
+                e.links.len(),
+                e.hexes.len(),
+                e.fibres.len(),
+                e.contact_nodes.len(),
+                e.condyles.len(),
+            ]
+        };
+        let all = count(&self.all_elements);
+        (self.half_elements.as_ref().map_or(all, count), all)
+    }
+
     /// [`System::evaluate`] with the choice of tangent; with [`Tangent::Tissue`] the matrix
     /// must be on [`System::tissue_pattern`].
     #[allow(clippy::too_many_arguments)]
@@ -328,15 +528,96 @@ impl System {
         maxwell_out: &mut [f64],
         fibre_length_out: &mut [f64],
         force: &mut [V3],
+        matrix: Option<(&mut MatrixValues, MatrixCoefficients)>,
+        tangent: Tangent,
+    ) -> EvalDiagnostics {
+        force.iter_mut().for_each(|f| *f = V3::zeros());
+        let inputs = EvalInputs {
+            body,
+            x,
+            v,
+            activations,
+            maxwell,
+        };
+        self.evaluate_core(
+            &inputs,
+            &self.all_elements,
+            &mut FullForces(force),
+            maxwell_out,
+            fibre_length_out,
+            matrix,
+            tangent,
+        )
+    }
+
+    /// The same evaluation for a symmetric configuration, written directly in reduced
+    /// coordinates: `force_reduced` = P^T force (length 3 x reduced nodes), the matrix as
+    /// [`System::evaluate_with`]. Only one element of each mirror pair is evaluated (with
+    /// weight 2; self-mirror elements with weight 1), which halves the work; the Maxwell and
+    /// length outputs are written for the evaluated muscle units only. The full
+    /// evaluation projected with [`DofMap::project_forces`] is its reference (tested).
+    #[allow(clippy::too_many_arguments)]
+    pub fn evaluate_reduced(
+        &self,
+        body: &Body,
+        x: &[V3],
+        v: Option<&[V3]>,
+        activations: &[f64],
+        maxwell: Option<MaxwellStep<'_>>,
+        maxwell_out: &mut [f64],
+        fibre_length_out: &mut [f64],
+        force_reduced: &mut [f64],
+        matrix: Option<(&mut MatrixValues, MatrixCoefficients)>,
+        tangent: Tangent,
+    ) -> EvalDiagnostics {
+        force_reduced.iter_mut().for_each(|f| *f = 0.0);
+        let inputs = EvalInputs {
+            body,
+            x,
+            v,
+            activations,
+            maxwell,
+        };
+        let elements = self.half_elements.as_ref().unwrap_or(&self.all_elements);
+        let mut sink = ReducedForces {
+            dofs: &self.dofs,
+            out: force_reduced,
+        };
+        // Without exact mirror symmetry every element is evaluated and projected.
+        self.evaluate_core(
+            &inputs,
+            elements,
+            &mut sink,
+            maxwell_out,
+            fibre_length_out,
+            matrix,
+            tangent,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn evaluate_core<S: ForceSink>(
+        &self,
+        inputs: &EvalInputs<'_>,
+        elements: &ElementSet,
+        force: &mut S,
+        maxwell_out: &mut [f64],
+        fibre_length_out: &mut [f64],
         mut matrix: Option<(&mut MatrixValues, MatrixCoefficients)>,
         tangent: Tangent,
     ) -> EvalDiagnostics {
+        let EvalInputs {
+            body,
+            x,
+            v,
+            activations,
+            maxwell,
+        } = *inputs;
         let slots = match tangent {
             Tangent::Full => &self.full_slots,
             Tangent::Tissue => &self.tissue_slots,
         };
         let muscle_tangent = tangent == Tangent::Full;
-        force.iter_mut().for_each(|f| *f = V3::zeros());
         let mut diag = EvalDiagnostics::default();
         let tz = |n: usize| self.dofs.target[n].z_sign;
         if let Some((m, c)) = matrix.as_mut() {
@@ -353,7 +634,8 @@ impl System {
             }
         }
         // Voigt links.
-        for (li, l) in body.links.iter().enumerate() {
+        for &(li, w) in &elements.links {
+            let l = &body.links[li];
             let d = x[l.b] - x[l.a];
             let len = d.norm();
             if len < 1e-12 {
@@ -364,8 +646,8 @@ impl System {
             if let Some(v) = v {
                 axial += l.viscosity * u.dot(&(v[l.b] - v[l.a]));
             }
-            force[l.a] += u * axial;
-            force[l.b] -= u * axial;
+            force.add(l.a, u * (axial * w));
+            force.add(l.b, -(u * (axial * w)));
             if let Some((m, c)) = matrix.as_mut() {
                 let uu = u * u.transpose();
                 let geometric = l.stiffness * (1.0 - l.rest_length / len);
@@ -374,8 +656,9 @@ impl System {
                 } else {
                     geometric.max(0.0)
                 };
-                let block = uu * (c.stiffness * l.stiffness + c.damping * l.viscosity)
-                    + (Matrix3::identity() - uu) * (c.stiffness * geometric);
+                let block = (uu * (c.stiffness * l.stiffness + c.damping * l.viscosity)
+                    + (Matrix3::identity() - uu) * (c.stiffness * geometric))
+                    * w;
                 let s = &slots.link[li];
                 let (sa, sb) = (tz(l.a), tz(l.b));
                 m.add_at(s[0], &block, sa, sa);
@@ -388,7 +671,8 @@ impl System {
         let mut grad = [V3::zeros(); 8];
         let mut hess = [Matrix3::zeros(); 64];
         let exact = matrix.as_ref().is_some_and(|(_, c)| c.exact_geometric);
-        for (j, h) in body.hexes.iter().enumerate() {
+        for &(j, w) in &elements.hexes {
+            let h = &body.hexes[j];
             let xs = h.map(|n| x[n]);
             let sign = body.hex_orientation[j];
             let vol = sign * hex_volume_gradient(&xs, &mut grad);
@@ -397,7 +681,7 @@ impl System {
             let pressure = gamma * (vol - v0);
             for k in 0..8 {
                 grad[k] *= sign;
-                force[h[k]] -= grad[k] * pressure;
+                force.add(h[k], -(grad[k] * (pressure * w)));
             }
             if let Some((m, c)) = matrix.as_mut() {
                 let s = &slots.hex[j];
@@ -407,9 +691,9 @@ impl System {
                 }
                 for a in 0..8 {
                     for b in 0..8 {
-                        let mut block = grad[a] * grad[b].transpose() * (c.stiffness * gamma);
+                        let mut block = grad[a] * grad[b].transpose() * (c.stiffness * gamma * w);
                         if exact {
-                            block += hess[a * 8 + b] * (c.stiffness * sign * pressure);
+                            block += hess[a * 8 + b] * (c.stiffness * sign * pressure * w);
                         }
                         m.add_at(s[a * 8 + b], &block, tz(h[a]), tz(h[b]));
                     }
@@ -417,8 +701,9 @@ impl System {
             }
         }
         // Muscle units (Fig. 6) and strap springs.
-        let mut seg_iter = 0usize;
-        for (fi, f) in body.fibres.iter().enumerate() {
+        for &(fi, w) in &elements.fibres {
+            let f = &body.fibres[fi];
+            let mut seg_iter = self.first_segment[fi];
             let n_anchor = f.anchors.len();
             let mut pts = [V3::zeros(); 16];
             let pts: &mut [V3] = if n_anchor <= 16 {
@@ -477,7 +762,7 @@ impl System {
                 }
                 let u = d / len;
                 for &(n, c) in &seg.coeffs {
-                    force[n] -= u * (tension * c);
+                    force.add(n, -(u * (tension * c * w)));
                     if track_grad {
                         if let Ok(pos) = fnodes.nodes.binary_search(&n) {
                             grad[pos] += u * c;
@@ -488,7 +773,7 @@ impl System {
                     // Geometric part T (I - u u^T) / l of this segment.
                     let uu = u * u.transpose();
                     let block =
-                        (Matrix3::identity() - uu) * (tension.max(0.0) / len * cf.stiffness);
+                        (Matrix3::identity() - uu) * (tension.max(0.0) / len * cf.stiffness * w);
                     let nc = seg.coeffs.len();
                     for i in 0..nc {
                         for j in 0..nc {
@@ -500,7 +785,7 @@ impl System {
                 }
             }
             if let (Some((m, cf)), true) = (matrix.as_mut(), track_grad) {
-                let k = dtension.max(0.0) * cf.stiffness;
+                let k = dtension.max(0.0) * cf.stiffness * w;
                 let nn = fnodes.nodes.len();
                 for i in 0..nn {
                     for j in 0..nn {
@@ -518,20 +803,20 @@ impl System {
         // Contact of tongue nodes with the hard shell (outer rings only: the deeper ones
         // cannot reach the shell before the surface does).
         let plane_size = RAYS * RINGS;
-        for &n in &self.contact_nodes {
+        for &(n, w) in &elements.contact_nodes {
             let wall = &body.walls[n / plane_size];
             let p = V2::new(x[n].x, x[n].y);
             let (dist, normal) = signed_distance(wall, p);
             let depth = params::CONTACT_MARGIN - dist;
             if depth > 0.0 {
-                diag.contacts += 1;
+                diag.contacts += w as usize;
                 diag.max_penetration = diag.max_penetration.max(-dist);
                 let nn = V3::new(normal.x, normal.y, 0.0);
-                force[n] += nn * (params::CONTACT_STIFFNESS * depth);
+                force.add(n, nn * (params::CONTACT_STIFFNESS * depth * w));
                 if let Some((m, c)) = matrix.as_mut() {
                     m.add_at(
                         slots.diag[n],
-                        &(nn * nn.transpose() * (c.stiffness * params::CONTACT_STIFFNESS)),
+                        &(nn * nn.transpose() * (c.stiffness * params::CONTACT_STIFFNESS * w)),
                         tz(n),
                         tz(n),
                     );
@@ -539,12 +824,12 @@ impl System {
             }
         }
         // Condyle path (Eq. 10 and 11): the normal reaction of the articular groove.
-        for side in 0..2 {
+        for &(side, w) in &elements.condyles {
             let n = body.condyles[side];
             let (yp, slope) = body.condyle_path_y(side, x[n].x);
             let gap = x[n].y - yp;
             let g = V3::new(-slope, 1.0, 0.0);
-            force[n] -= g * (params::CONDYLE_STIFFNESS * gap);
+            force.add(n, -(g * (params::CONDYLE_STIFFNESS * gap * w)));
             if let Some((m, c)) = matrix.as_mut() {
                 let mut block = g * g.transpose();
                 if c.exact_geometric {
@@ -553,7 +838,7 @@ impl System {
                 }
                 m.add_at(
                     slots.diag[n],
-                    &(block * (c.stiffness * params::CONDYLE_STIFFNESS)),
+                    &(block * (c.stiffness * params::CONDYLE_STIFFNESS * w)),
                     tz(n),
                     tz(n),
                 );

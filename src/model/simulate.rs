@@ -38,18 +38,22 @@ pub struct SimulatorSettings {
     /// The step matrix's tangent: [`Tangent::Tissue`] (default, cheaper factorisation) or
     /// [`Tangent::Full`] (the reference).
     pub tangent: Tangent,
+    /// Evaluate one element of each mirror pair, straight into reduced coordinates
+    /// ([`super::forces::System::evaluate_reduced`]); false: the full network, projected.
+    pub mirror_halving: bool,
 }
 
 impl Default for SimulatorSettings {
     fn default() -> Self {
         SimulatorSettings {
             step_s: 0.002,
-            max_newton_iterations: 4,
-            newton_tolerance_cm: 1e-4,
+            max_newton_iterations: 8,
+            newton_tolerance_cm: 1e-5,
             min_contraction: 0.5,
             max_steps_per_factorisation: 25,
             corotate_reused_factor: true,
             tangent: Tangent::Tissue,
+            mirror_halving: true,
         }
     }
 }
@@ -131,6 +135,8 @@ pub struct Simulator {
     /// Last observed eta = theta / (1 - theta) of the Newton iteration (see
     /// [`SimulatorSettings::newton_tolerance_cm`]).
     newton_rate: f64,
+    /// P^T M P: the mass of each reduced coordinate (a left node stands for two).
+    reduced_mass: Vec<f64>,
 }
 
 impl Simulator {
@@ -154,6 +160,13 @@ impl Simulator {
         sys.dofs.restrict(x0, &mut q0);
         let nn = model.body.rest.len();
         let nf = model.body.fibres.len();
+        let mut reduced_mass = vec![0.0; nr];
+        for (n, t) in sys.dofs.target.iter().enumerate() {
+            let m = model.body.mass[n];
+            reduced_mass[3 * t.reduced] += m;
+            reduced_mass[3 * t.reduced + 1] += m;
+            reduced_mass[3 * t.reduced + 2] += t.z_sign * t.z_sign * m;
+        }
         let step_pattern = match settings.tangent {
             Tangent::Full => &sys.pattern,
             Tangent::Tissue => &sys.tissue_pattern,
@@ -193,6 +206,7 @@ impl Simulator {
             rigid: RigidGroup::of_body(&sys.dofs),
             q_factor: vec![0.0; nr],
             newton_rate: 1.0,
+            reduced_mass,
         })
     }
 
@@ -252,28 +266,51 @@ impl Simulator {
             // iterations and steps until the iteration stops contracting fast.
             let refactor = !self.factor_valid
                 || self.steps_since_factor >= self.settings.max_steps_per_factorisation;
-            let diag = sys.evaluate_with(
-                &body,
-                &self.x,
-                Some(&self.vel),
-                map,
-                Some(maxwell),
-                &mut self.maxwell_new,
-                &mut self.length_new,
-                &mut self.force,
-                if refactor {
-                    Some((&mut self.matrix, coeffs))
-                } else {
-                    None
-                },
-                self.settings.tangent,
-            );
-            for n in 0..self.x.len() {
-                let acc = (self.x[n] * 2.0 - x0[n] * 5.0 + x1[n] * 4.0 - x2[n]) / (h * h);
-                // Newton: A dq = -(M a - F) = F - M a.
-                self.residual_full[n] = self.force[n] - acc * body.mass[n];
-            }
-            sys.dofs.project_forces(&self.residual_full, &mut self.rhs);
+            let matrix = if refactor {
+                Some((&mut self.matrix, coeffs))
+            } else {
+                None
+            };
+            let diag = if self.settings.mirror_halving {
+                let diag = sys.evaluate_reduced(
+                    &body,
+                    &self.x,
+                    Some(&self.vel),
+                    map,
+                    Some(maxwell),
+                    &mut self.maxwell_new,
+                    &mut self.length_new,
+                    &mut self.rhs,
+                    matrix,
+                    self.settings.tangent,
+                );
+                let [q0, q1, q2] = &self.q;
+                for i in 0..nr {
+                    let acc = (self.q_new[i] * 2.0 - q0[i] * 5.0 + q1[i] * 4.0 - q2[i]) / (h * h);
+                    // Newton: A dq = -(M a - F) = F - M a, in reduced coordinates.
+                    self.rhs[i] -= acc * self.reduced_mass[i];
+                }
+                diag
+            } else {
+                let diag = sys.evaluate_with(
+                    &body,
+                    &self.x,
+                    Some(&self.vel),
+                    map,
+                    Some(maxwell),
+                    &mut self.maxwell_new,
+                    &mut self.length_new,
+                    &mut self.force,
+                    matrix,
+                    self.settings.tangent,
+                );
+                for n in 0..self.x.len() {
+                    let acc = (self.x[n] * 2.0 - x0[n] * 5.0 + x1[n] * 4.0 - x2[n]) / (h * h);
+                    self.residual_full[n] = self.force[n] - acc * body.mass[n];
+                }
+                sys.dofs.project_forces(&self.residual_full, &mut self.rhs);
+                diag
+            };
             let residual = self.rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
             if last_update_reused_factor && !(residual <= previous_residual) {
                 // The reused factorisation made the residual grow (e.g. a jaw muscle went
