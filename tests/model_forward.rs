@@ -693,6 +693,12 @@ fn reduced_evaluation_matches_the_full_network_projected() {
         assert!(df < REDUCED_EVALUATION_REL_TOL && dm < REDUCED_EVALUATION_REL_TOL);
         assert_eq!(d_full.contacts, d_half.contacts);
     }
+    let (e_full, e_half) = (
+        sys.energy(body, &x, &map),
+        sys.energy_symmetric(body, &x, &map),
+    );
+    println!("energy {e_full:.6e} vs {e_half:.6e}");
+    assert!((e_full - e_half).abs() <= REDUCED_EVALUATION_REL_TOL * e_full.abs());
 }
 
 #[test]

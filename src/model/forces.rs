@@ -861,17 +861,31 @@ impl System {
     /// and condyle penalties. `force` of [`System::evaluate`] without velocities and Maxwell
     /// branches is minus its gradient (tested by finite differences).
     pub fn energy(&self, body: &Body, x: &[V3], activations: &[f64]) -> f64 {
+        self.energy_of(&self.all_elements, body, x, activations)
+    }
+
+    /// [`System::energy`] of a symmetric configuration, from one element of each mirror
+    /// pair (half the work; equal up to rounding, tested).
+    pub fn energy_symmetric(&self, body: &Body, x: &[V3], activations: &[f64]) -> f64 {
+        let elements = self.half_elements.as_ref().unwrap_or(&self.all_elements);
+        self.energy_of(elements, body, x, activations)
+    }
+
+    fn energy_of(&self, elements: &ElementSet, body: &Body, x: &[V3], activations: &[f64]) -> f64 {
         let mut e = 0.0;
-        for l in &body.links {
+        for &(li, w) in &elements.links {
+            let l = &body.links[li];
             let s = (x[l.b] - x[l.a]).norm() - l.rest_length;
-            e += 0.5 * l.stiffness * s * s;
+            e += w * 0.5 * l.stiffness * s * s;
         }
-        for (j, h) in body.hexes.iter().enumerate() {
+        for &(j, w) in &elements.hexes {
+            let h = &body.hexes[j];
             let vol = body.hex_orientation[j] * super::volume::hex_volume(&h.map(|n| x[n]));
             let v0 = body.rest_volumes[j];
-            e += 0.5 * params::VOLUME_BULK_MODULUS / v0 * (vol - v0) * (vol - v0);
+            e += w * 0.5 * params::VOLUME_BULK_MODULUS / v0 * (vol - v0) * (vol - v0);
         }
-        for f in &body.fibres {
+        for &(fi, w) in &elements.fibres {
+            let f = &body.fibres[fi];
             let length: f64 = f
                 .anchors
                 .windows(2)
@@ -879,12 +893,13 @@ impl System {
                 .sum();
             let stretch = length - f.rest_length;
             if f.muscle == usize::MAX {
-                e += 0.5 * params::LINK_STIFFNESS * f.weight * stretch * stretch;
+                e += w * 0.5 * params::LINK_STIFFNESS * f.weight * stretch * stretch;
             } else {
-                e += params::MUSCLE_K1 * f.weight * params::passive_spring(stretch).2;
+                e += w * params::MUSCLE_K1 * f.weight * params::passive_spring(stretch).2;
                 let a = activations[f.muscle];
                 if a > 0.0 {
-                    e += a
+                    e += w
+                        * a
                         * params::ACTIVE_GAIN
                         * f.weight
                         * f.rest_length
@@ -893,17 +908,17 @@ impl System {
             }
         }
         let plane_size = RAYS * RINGS;
-        for &n in &self.contact_nodes {
+        for &(n, w) in &elements.contact_nodes {
             let (dist, _) = signed_distance(&body.walls[n / plane_size], V2::new(x[n].x, x[n].y));
             let depth = params::CONTACT_MARGIN - dist;
             if depth > 0.0 {
-                e += 0.5 * params::CONTACT_STIFFNESS * depth * depth;
+                e += w * 0.5 * params::CONTACT_STIFFNESS * depth * depth;
             }
         }
-        for side in 0..2 {
+        for &(side, w) in &elements.condyles {
             let c = x[body.condyles[side]];
             let (yp, _) = body.condyle_path_y(side, c.x);
-            e += 0.5 * params::CONDYLE_STIFFNESS * (c.y - yp) * (c.y - yp);
+            e += w * 0.5 * params::CONDYLE_STIFFNESS * (c.y - yp) * (c.y - yp);
         }
         e
     }
