@@ -14,7 +14,7 @@
 use crate::acoustics::area_function_of;
 use crate::codebook::{ModelForward, N_FORMANTS};
 use crate::model::assembly::{MatrixValues, SpdSolver};
-use crate::model::forces::MatrixCoefficients;
+use crate::model::forces::{MatrixCoefficients, Tangent};
 use crate::model::V3;
 
 use super::InverseError;
@@ -26,8 +26,6 @@ pub const SHAPE_STEP: f64 = 0.02;
 pub struct LinearisationWorkspace {
     matrix: MatrixValues,
     solver: SpdSolver,
-    force: Vec<V3>,
-    force_plus: Vec<V3>,
     maxwell: Vec<f64>,
     lengths: Vec<f64>,
     reduced: Vec<f64>,
@@ -38,14 +36,11 @@ impl LinearisationWorkspace {
     pub fn new(forward: &ModelForward) -> Self {
         let model = &forward.model;
         let sys = &model.system;
-        let n = model.body.rest.len();
         let nf = model.body.fibres.len();
         let nr = 3 * sys.dofs.n_reduced();
         LinearisationWorkspace {
             matrix: MatrixValues::zeros(&sys.pattern),
             solver: SpdSolver::new(&sys.pattern),
-            force: vec![V3::zeros(); n],
-            force_plus: vec![V3::zeros(); n],
             maxwell: vec![0.0; nf],
             lengths: vec![0.0; nf],
             reduced: vec![0.0; nr],
@@ -122,7 +117,8 @@ impl Linearisation {
             stiffness: 1.0,
             exact_geometric: true,
         };
-        sys.evaluate(
+        // Equilibria are symmetric: one element of each mirror pair, in reduced coordinates.
+        sys.evaluate_reduced(
             body,
             x,
             None,
@@ -130,8 +126,9 @@ impl Linearisation {
             None,
             &mut ws.maxwell,
             &mut ws.lengths,
-            &mut ws.force,
+            &mut ws.reduced,
             Some((&mut ws.matrix, coeffs)),
+            Tangent::Full,
         );
         if ws.solver.factorize(&ws.matrix).is_err() {
             // Same fallback as the static solver: the clipped, semi-definite tangent.
@@ -139,7 +136,7 @@ impl Linearisation {
                 exact_geometric: false,
                 ..coeffs
             };
-            sys.evaluate(
+            sys.evaluate_reduced(
                 body,
                 x,
                 None,
@@ -147,14 +144,14 @@ impl Linearisation {
                 None,
                 &mut ws.maxwell,
                 &mut ws.lengths,
-                &mut ws.force,
+                &mut ws.reduced,
                 Some((&mut ws.matrix, clipped)),
+                Tangent::Full,
             );
             ws.solver.factorize(&ws.matrix).map_err(|_| {
                 InverseError::Linearisation("the static tangent is not definite".into())
             })?;
         }
-        sys.dofs.project_forces(&ws.force, &mut ws.reduced);
         let formants = formants_at(forward, x, map)?;
         let mut d_formants = Vec::with_capacity(muscles.len());
         let mut d_positions = Vec::with_capacity(muscles.len());
@@ -166,7 +163,7 @@ impl Linearisation {
             // The active force is linear in the activation, so a unit difference is exact.
             perturbed.copy_from_slice(map);
             perturbed[j] = map[j] + 1.0;
-            sys.evaluate(
+            sys.evaluate_reduced(
                 body,
                 x,
                 None,
@@ -174,11 +171,10 @@ impl Linearisation {
                 None,
                 &mut ws.maxwell,
                 &mut ws.lengths,
-                &mut ws.force_plus,
+                &mut ws.reduced_plus,
                 None,
+                Tangent::Full,
             );
-            sys.dofs
-                .project_forces(&ws.force_plus, &mut ws.reduced_plus);
             for (p, r) in ws.reduced_plus.iter_mut().zip(&ws.reduced) {
                 *p -= r;
             }

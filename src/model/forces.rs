@@ -320,8 +320,6 @@ pub struct System {
     fibre_nodes: Vec<FibreNodes>,
     /// Reduced nodes whose z is pinned (midsagittal).
     pinned: Vec<usize>,
-    /// Tongue nodes checked for contact with the shell.
-    contact_nodes: Vec<usize>,
     /// Index of each muscle unit's first segment in `segments`.
     first_segment: Vec<usize>,
     all_elements: ElementSet,
@@ -460,7 +458,6 @@ impl System {
             segments,
             fibre_nodes,
             pinned,
-            contact_nodes,
             first_segment,
             all_elements,
             half_elements,
