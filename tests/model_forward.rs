@@ -693,6 +693,35 @@ fn reduced_evaluation_matches_the_full_network_projected() {
         assert!(df < REDUCED_EVALUATION_REL_TOL && dm < REDUCED_EVALUATION_REL_TOL);
         assert_eq!(d_full.contacts, d_half.contacts);
     }
+    // The force of a unit activation alone vs the difference of two evaluations.
+    for muscle in [0, 5, 9] {
+        let mut plus = map.clone();
+        plus[muscle] += 1.0;
+        let mut f0 = vec![0.0; nr];
+        let mut f1 = vec![0.0; nr];
+        let mut unit = vec![0.0; nr];
+        for (a, out) in [(&map, &mut f0), (&plus, &mut f1)] {
+            sys.evaluate_reduced(
+                body,
+                &x,
+                None,
+                a,
+                None,
+                &mut mo,
+                &mut lo,
+                out,
+                None,
+                Tangent::Full,
+            );
+        }
+        sys.unit_active_force_reduced(body, &x, muscle, &mut unit);
+        let scale = unit.iter().map(|v| v.abs()).fold(0.0f64, f64::max);
+        let diff = (0..nr)
+            .map(|i| (f1[i] - f0[i] - unit[i]).abs())
+            .fold(0.0f64, f64::max);
+        println!("unit activation force of muscle {muscle}: max {scale:.3e}, diff {diff:.2e}");
+        assert!(scale > 0.0 && diff <= 1e-6 * scale + 1e-6);
+    }
     let (e_full, e_half) = (
         sys.energy(body, &x, &map),
         sys.energy_symmetric(body, &x, &map),

@@ -160,24 +160,10 @@ impl Linearisation {
         let mut x_minus = x.to_vec();
         let mut dx = vec![V3::zeros(); x.len()];
         for &j in muscles {
-            // The active force is linear in the activation, so a unit difference is exact.
+            // The active force is linear in the activation: the force of a unit activation
+            // of muscle j is the right-hand side of the sensitivity dK dx = df/da_j.
+            sys.unit_active_force_reduced(body, x, j, &mut ws.reduced_plus);
             perturbed.copy_from_slice(map);
-            perturbed[j] = map[j] + 1.0;
-            sys.evaluate_reduced(
-                body,
-                x,
-                None,
-                &perturbed,
-                None,
-                &mut ws.maxwell,
-                &mut ws.lengths,
-                &mut ws.reduced_plus,
-                None,
-                Tangent::Full,
-            );
-            for (p, r) in ws.reduced_plus.iter_mut().zip(&ws.reduced) {
-                *p -= r;
-            }
             ws.solver.solve_in_place(&mut ws.reduced_plus);
             sys.dofs.expand(&ws.reduced_plus, &mut dx);
             // Central difference of area function -> formants along the sensitivity. Near a

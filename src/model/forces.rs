@@ -853,6 +853,40 @@ impl System {
         diag
     }
 
+    /// The reduced force of a unit activation of `muscle` alone at the symmetric
+    /// configuration `x`: the active branch is linear in the activation, so this is exactly
+    /// the change of [`System::evaluate_reduced`]'s force when that activation grows by 1
+    /// (tested), at the cost of the muscle's own units.
+    pub fn unit_active_force_reduced(&self, body: &Body, x: &[V3], muscle: usize, out: &mut [f64]) {
+        out.iter_mut().for_each(|v| *v = 0.0);
+        let elements = self.half_elements.as_ref().unwrap_or(&self.all_elements);
+        let mut force = ReducedForces {
+            dofs: &self.dofs,
+            out,
+        };
+        for &(fi, w) in &elements.fibres {
+            let f = &body.fibres[fi];
+            if f.muscle != muscle {
+                continue;
+            }
+            let pts: Vec<V3> = f.anchors.iter().map(|a| a.position(x)).collect();
+            let length: f64 = pts.windows(2).map(|p| (p[1] - p[0]).norm()).sum();
+            let (sigma, _) = params::force_length((length - f.rest_length) / f.rest_length);
+            let tension = params::ACTIVE_GAIN * f.weight * sigma;
+            for k in 0..pts.len() - 1 {
+                let d = pts[k + 1] - pts[k];
+                let len = d.norm();
+                if len < 1e-12 {
+                    continue;
+                }
+                let u = d / len;
+                for &(n, c) in &self.segments[self.first_segment[fi] + k].coeffs {
+                    force.add(n, -(u * (tension * c * w)));
+                }
+            }
+        }
+    }
+
     /// Potential energy of the static problem (erg): links, volume, passive and active
     /// muscle branches (the active force-length curve integrated), strap springs, contact
     /// and condyle penalties. `force` of [`System::evaluate`] without velocities and Maxwell
