@@ -72,9 +72,52 @@ fn skew(v: &V3) -> nalgebra::Matrix3<f64> {
 }
 
 /// Hessian of the (signed, averaged) hexahedron volume: `hess[8 * p + q]` is the 3x3 block
+/// d2V / dx_p dx_q. A tetrahedron's volume is trilinear in its edge vectors
+/// e_i = x_i - x_0, so d2V/de_i de_j is a skew matrix of the third edge; the blocks of the
+/// apex x_0 follow from e_i's weights (-1 on x_0). Checked against
+/// [`hex_volume_hessian_reference`] and finite differences of the gradient.
+pub fn hex_volume_hessian(x: &[V3; 8], hess: &mut [nalgebra::Matrix3<f64>; 64]) {
+    for h in hess.iter_mut() {
+        *h = nalgebra::Matrix3::zeros();
+    }
+    // 1/6 of a tetrahedron, 1/2 of the average of two decompositions.
+    let s = 1.0 / 12.0;
+    for dec in &DECOMPOSITIONS {
+        for t in dec {
+            let a = &x[t[0]];
+            let (e1, e2, e3) = (x[t[1]] - a, x[t[2]] - a, x[t[3]] - a);
+            let h12 = -skew(&e3) * s;
+            let h13 = skew(&e2) * s;
+            let h23 = -skew(&e1) * s;
+            let (h21, h31, h32) = (h12.transpose(), h13.transpose(), h23.transpose());
+            // Row sums give the blocks coupling an edge end with the apex.
+            let h10 = -(h12 + h13);
+            let h20 = -(h21 + h23);
+            let h30 = -(h31 + h32);
+            let h00 = -(h10 + h20 + h30);
+            let [p0, p1, p2, p3] = t.map(|v| 8 * v);
+            let [q0, q1, q2, q3] = *t;
+            hess[p1 + q2] += h12;
+            hess[p1 + q3] += h13;
+            hess[p2 + q3] += h23;
+            hess[p2 + q1] += h21;
+            hess[p3 + q1] += h31;
+            hess[p3 + q2] += h32;
+            hess[p1 + q0] += h10;
+            hess[p2 + q0] += h20;
+            hess[p3 + q0] += h30;
+            hess[p0 + q1] += h10.transpose();
+            hess[p0 + q2] += h20.transpose();
+            hess[p0 + q3] += h30.transpose();
+            hess[p0 + q0] += h00;
+        }
+    }
+}
+
+/// Reference for [`hex_volume_hessian`], term by term over the edge derivatives. Hessian of the (signed, averaged) hexahedron volume: `hess[8 * p + q]` is the 3x3 block
 /// d2V / dx_p dx_q. A tetrahedron's volume is trilinear in its edge vectors, so its Hessian
 /// blocks are skew matrices of the third edge.
-pub fn hex_volume_hessian(x: &[V3; 8], hess: &mut [nalgebra::Matrix3<f64>; 64]) {
+pub fn hex_volume_hessian_reference(x: &[V3; 8], hess: &mut [nalgebra::Matrix3<f64>; 64]) {
     for h in hess.iter_mut() {
         *h = nalgebra::Matrix3::zeros();
     }
@@ -168,6 +211,11 @@ mod tests {
         x[7] += V3::new(-0.1, 0.2, 0.1);
         let mut hess = [nalgebra::Matrix3::zeros(); 64];
         hex_volume_hessian(&x, &mut hess);
+        let mut reference = [nalgebra::Matrix3::zeros(); 64];
+        hex_volume_hessian_reference(&x, &mut reference);
+        for (a, b) in hess.iter().zip(&reference) {
+            assert!((a - b).abs().max() < 1e-14, "fast vs reference Hessian");
+        }
         let h = 1e-6;
         for q in 0..8 {
             for dq in 0..3 {
