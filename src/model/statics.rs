@@ -20,6 +20,7 @@ use super::forces::{MatrixCoefficients, System};
 use super::mesh::{hyoid_node, jaw_node, tongue_node, PLANES, RAYS};
 use super::{Map, Model, ModelError, V3};
 use std::cell::RefCell;
+use std::rc::Rc;
 use std::sync::{Arc, Weak};
 
 /// Settings of the static solver.
@@ -27,10 +28,18 @@ use std::sync::{Arc, Weak};
 pub struct StaticSettings {
     /// Newton iterations at most.
     pub max_iterations: usize,
-    /// Converged when the largest node update is below this (cm).
+    /// Converged when the largest node update is below this (cm) ...
     pub tolerance_cm: f64,
+    /// ... and the residual force of every reduced coordinate, divided by its own stiffness
+    /// (the diagonal of the static Newton matrix at the rest shape), is below this (cm). The update size alone is fooled
+    /// by a step that a failing line search cut to nothing or that the stall damping shrank;
+    /// this Jacobi estimate of the remaining error is not.
+    pub residual_tolerance_cm: f64,
     /// Backtracking halvings per iteration at most.
     pub max_line_search: usize,
+    /// Consecutive iterations whose Newton step the line search cuts below 1/16 after which
+    /// the solve is given up as [`StaticStatus::Stalled`] (`usize::MAX`: never).
+    pub stall_limit: usize,
     /// A small inertial regularisation (s): the matrix is K + M / tau^2 with this tau, which
     /// keeps a nearly free jaw definite without changing the equilibrium.
     pub regularisation_s: f64,
@@ -41,7 +50,9 @@ impl Default for StaticSettings {
         StaticSettings {
             max_iterations: 60,
             tolerance_cm: 1e-5,
+            residual_tolerance_cm: RESIDUAL_TOLERANCE_CM,
             max_line_search: 12,
+            stall_limit: STALL_LIMIT,
             regularisation_s: 1.0,
         }
     }
@@ -55,6 +66,9 @@ pub enum StaticStatus {
     MaxIterations,
     /// The Newton matrix lost definiteness (should not happen with the clipped tangents).
     NumericalError,
+    /// Stopped early: the energy no longer decreased while the residual criterion was still
+    /// unmet; the shape is the last iterate.
+    Stalled,
 }
 
 /// A static equilibrium.
@@ -65,8 +79,19 @@ pub struct StaticSolution {
     pub iterations: usize,
     /// Euclidean norm of the residual force at the end (dyne).
     pub residual: f64,
+    /// Largest residual force of a reduced coordinate divided by its stiffness (cm), the
+    /// quantity [`StaticSettings::residual_tolerance_cm`] bounds.
+    pub scaled_residual_cm: f64,
     pub contacts: usize,
 }
+
+/// Default [`StaticSettings::residual_tolerance_cm`]: ten times the update tolerance, since
+/// the Jacobi estimate ignores the coupling that the Newton step accounts for.
+pub const RESIDUAL_TOLERANCE_CM: f64 = 1e-4;
+/// Default [`StaticSettings::stall_limit`]. Solves with such runs of cut steps cycle between
+/// two shapes (the damping at its largest, each step cut to a thousandth) and did not converge
+/// within 60 iterations in a codebook sample, while converging solves never had such a run.
+pub const STALL_LIMIT: usize = 10;
 
 /// Chord steps (same factorisation, new forces) after each Newton step at most.
 const CHORD_STEPS: usize = 6;
@@ -94,6 +119,69 @@ fn take_solver(system: &Arc<System>) -> SpdSolver {
 
 fn return_solver(system: &Arc<System>, solver: SpdSolver) {
     SOLVER_CACHE.with(|c| *c.borrow_mut() = Some((Arc::downgrade(system), solver)));
+}
+
+thread_local! {
+    /// [`residual_scale`] of the last system of this thread (one assembly per thread, not per
+    /// solve).
+    static SCALE_CACHE: RefCell<Option<(Weak<System>, Rc<Vec<f64>>)>> = const { RefCell::new(None) };
+}
+
+fn cached_residual_scale(model: &Model) -> Rc<Vec<f64>> {
+    SCALE_CACHE.with(|c| {
+        let mut slot = c.borrow_mut();
+        if let Some((weak, scale)) = slot.as_ref() {
+            if weak
+                .upgrade()
+                .is_some_and(|s| Arc::ptr_eq(&s, &model.system))
+            {
+                return scale.clone();
+            }
+        }
+        let scale = Rc::new(residual_scale(model));
+        *slot = Some((Arc::downgrade(&model.system), scale.clone()));
+        scale
+    })
+}
+
+/// The stiffness (dyne/cm) of each reduced coordinate that scales the residual criterion:
+/// the diagonal of the static Newton matrix (unit inertial regularisation) at the rest shape
+/// with no activation. Taken at a fixed shape so that the criterion does not depend on where a
+/// solve started.
+pub fn residual_scale(model: &Model) -> Vec<f64> {
+    let (body, sys) = (&model.body, &model.system);
+    let nr = 3 * sys.dofs.n_reduced();
+    let mut matrix = MatrixValues::zeros(&sys.pattern);
+    let mut force = vec![V3::zeros(); body.rest.len()];
+    let mut maxwell = vec![0.0; body.fibres.len()];
+    let mut lengths = vec![0.0; body.fibres.len()];
+    let coeffs = MatrixCoefficients {
+        mass: 1.0,
+        damping: 0.0,
+        stiffness: 1.0,
+        exact_geometric: true,
+    };
+    sys.evaluate(
+        body,
+        &body.rest,
+        None,
+        &model.rest_map(),
+        None,
+        &mut maxwell,
+        &mut lengths,
+        &mut force,
+        Some((&mut matrix, coeffs)),
+    );
+    (0..nr)
+        .map(|i| {
+            let (r, k) = (i / 3, i % 3);
+            sys.pattern
+                .slot(r, r)
+                .map(|s| matrix.values[s.base as usize + k * s.stride as usize + k])
+                .unwrap_or(1.0)
+                .max(f64::MIN_POSITIVE)
+        })
+        .collect()
 }
 
 /// Replace the linearised rotation of a rigid group (reduced node indices `group`, fitted
@@ -199,6 +287,13 @@ pub fn static_equilibrium(
         };
     assemble(&q, &mut x, &mut rhs, Some((&mut matrix, coeffs)));
     let mut residual = norm(&rhs);
+    let stiffness = cached_residual_scale(model);
+    let scaled_of = |rhs: &[f64]| {
+        rhs.iter()
+            .zip(stiffness.iter())
+            .fold(0.0f64, |m, (r, k)| m.max(r.abs() / k))
+    };
+    let mut scaled_residual = scaled_of(&rhs);
     // The condyle path constraint h(q) = y_c - p(x_c) on the reduced coordinates of the
     // condyles (both sides share them), with its slope.
     let cr = 3 * sys.dofs.target[body.condyles[0]].reduced;
@@ -248,6 +343,7 @@ pub fn static_equilibrium(
     // the plain `regularisation_s` as soon as full steps are accepted again. It changes the
     // steps, never the equilibrium.
     let mut damp = 1.0f64;
+    let mut stalled_run = 0usize;
     for iter in 0..settings.max_iterations {
         if !residual.is_finite() {
             return Err(ModelError::Diverged {
@@ -373,7 +469,20 @@ pub fn static_equilibrium(
             let diag = assemble(&q, &mut x, &mut rhs, None);
             contacts = diag.contacts;
             residual = norm(&rhs);
-            status = StaticStatus::Converged;
+            scaled_residual = scaled_of(&rhs);
+            if scaled_residual <= settings.residual_tolerance_cm {
+                status = StaticStatus::Converged;
+                break;
+            }
+            // A small update but a large residual: the step was cut, not converged. Go on.
+        }
+        stalled_run = if first_alpha < STALLED_ALPHA {
+            stalled_run + 1
+        } else {
+            0
+        };
+        if stalled_run >= settings.stall_limit {
+            status = StaticStatus::Stalled;
             break;
         }
         damp = if first_alpha >= 1.0 {
@@ -390,6 +499,14 @@ pub fn static_equilibrium(
         let diag = assemble(&q, &mut x, &mut rhs, Some((&mut matrix, damped)));
         contacts = diag.contacts;
         residual = norm(&rhs);
+        scaled_residual = scaled_of(&rhs);
+    }
+    if status != StaticStatus::Converged {
+        // Report the residual of the shape returned (the loop may have left after a step).
+        let diag = assemble(&q, &mut x, &mut rhs, None);
+        contacts = diag.contacts;
+        residual = norm(&rhs);
+        scaled_residual = scaled_of(&rhs);
     }
     sys.dofs.expand(&q, &mut x);
     return_solver(&model.system, solver);
@@ -398,6 +515,7 @@ pub fn static_equilibrium(
         positions: x,
         iterations,
         residual,
+        scaled_residual_cm: scaled_residual,
         contacts,
     })
 }
