@@ -210,3 +210,103 @@ fn resume_skips_a_corrupted_chunk_and_refuses_foreign_journal() {
     assert_eq!(r.chunks_reused, 0);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A toy model whose entries depend on their whole group (like warm-started static solves):
+/// each result is shifted by the distance from its MAP to the group's first MAP, so a driver
+/// that split a group between shards, threads or chunks would change the bytes.
+struct GroupedToy {
+    toy: ToyModel,
+    group: usize,
+}
+
+impl vtinv::codebook::ForwardModel for GroupedToy {
+    fn layout(&self) -> vtinv::codebook::EntryLayout {
+        self.toy.layout()
+    }
+    fn fingerprint(&self) -> u64 {
+        self.toy.fingerprint() ^ self.group as u64
+    }
+    fn evaluate(&self, map: &[f64]) -> vtinv::codebook::EntryData {
+        self.toy.evaluate(map)
+    }
+    fn group_size(&self) -> usize {
+        self.group
+    }
+    fn evaluate_group(&self, maps: &[Vec<f64>]) -> Vec<vtinv::codebook::EntryData> {
+        let first = &maps[0];
+        maps.iter()
+            .map(|m| {
+                let mut d = self.toy.evaluate(m);
+                let dist: f64 = m.iter().zip(first).map(|(a, b)| (a - b).abs()).sum();
+                d.formants[0] += 10.0 * dist + maps.len() as f64;
+                d
+            })
+            .collect()
+    }
+}
+
+#[test]
+fn grouped_model_shards_own_whole_groups_and_merge_byte_identically() {
+    use vtinv::codebook::ForwardModel;
+    let dir = tmp_dir("groups");
+    let model = GroupedToy {
+        toy: ToyModel::new(8, 24),
+        group: 7,
+    };
+    let sp = spec(&model.toy);
+    let n = 100u64; // 15 groups, the last one of 2 entries
+    let whole = |threads: usize, chunk: usize, name: &str| {
+        let mut o = BuildOptions::new(5, n);
+        o.chunk_size = chunk; // rounded up to whole groups
+        let p = dir.join(name);
+        in_pool(threads, || build(&model, &sp, &o, &p)).unwrap();
+        std::fs::read(p).unwrap()
+    };
+    let reference = whole(1, 1, "g-1t.vcb");
+    assert!(
+        reference == whole(2, 37, "g-2t.vcb"),
+        "threads / chunk size"
+    );
+    assert!(
+        reference == whole(2, 7, "g-2t-c7.vcb"),
+        "chunk of one group"
+    );
+    // The groups really matter: the ungrouped model gives other bytes.
+    let mut o = BuildOptions::new(5, n);
+    o.chunk_size = 37;
+    let p = dir.join("ungrouped.vcb");
+    build(&model.toy, &sp, &o, &p).unwrap();
+    let cb_grouped = read(&dir.join("g-1t.vcb")).unwrap();
+    let cb_plain = read(&p).unwrap();
+    assert_ne!(
+        cb_grouped.entry(1).formants[0],
+        cb_plain.entry(1).formants[0]
+    );
+    // 4 and 20 shards (more shards than groups: some own nothing), built in scrambled order.
+    for count in [4u32, 20] {
+        let mut parts = Vec::new();
+        let mut owned = 0;
+        for i in (0..count).rev() {
+            let shard = Shard::new(i, count).unwrap();
+            let r = shard.range_grouped(n, 7);
+            assert!(r.start % 7 == 0 && (r.end % 7 == 0 || r.end == n), "{r:?}");
+            let mut o = BuildOptions::new(5, n);
+            o.chunk_size = 10;
+            o.shard = Some(shard);
+            let p = dir.join(format!("g-{count}-part{i}.vcb"));
+            let rep = in_pool(1 + i as usize % 2, || build(&model, &sp, &o, &p)).unwrap();
+            assert_eq!((rep.entry_start, rep.entry_end), (r.start, r.end));
+            owned += r.end - r.start;
+            parts.push(p);
+        }
+        assert_eq!(owned, n);
+        let out = dir.join(format!("g-{count}-merged.vcb"));
+        merge(&parts, &out).unwrap();
+        assert!(
+            std::fs::read(&out).unwrap() == reference,
+            "{count} merged shards differ from the unsharded grouped build"
+        );
+    }
+    assert_eq!(model.group_size(), 7);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -61,7 +61,7 @@ fn build_bytes(
     let spec = default_sampling(&fwd.layout(), &Speaker::default_male()).unwrap();
     let mut opts = BuildOptions::new(7, n);
     opts.shard = shard;
-    opts.chunk_size = 4;
+    opts.chunk_size = 4; // rounded up to whole groups
     let out = tmp(name);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -74,7 +74,9 @@ fn build_bytes(
 
 #[test]
 fn real_model_builds_are_deterministic_and_sane() {
-    let fwd = forward();
+    // Groups of 6 warm-started entries: one whole group per shard, several per chunk.
+    let fwd = forward().with_group_size(6).unwrap();
+    assert_ne!(fwd.fingerprint(), forward().fingerprint());
     let n = 24;
     let one = build_bytes(&fwd, n, None, 1, "det-1t.vtcb");
     let two = build_bytes(&fwd, n, None, 2, "det-2t.vtcb");
@@ -246,4 +248,179 @@ fn cli_build_info_merge_plot_and_errors() {
     let o = vtinv(&["codebook", "merge", s(&p0), s(&other), "--out", s(&none)]);
     assert_eq!(o.status.code(), Some(2));
     assert!(!none.exists());
+}
+
+/// Largest residual force of a reduced coordinate, divided by that coordinate's stiffness at
+/// rest (the static Newton matrix diagonal), at the shape `x`: computed here from the force
+/// assembly, not taken from the solver.
+fn scaled_residual_cm(model: &vtinv::model::Model, map: &[f64], x: &[vtinv::model::V3]) -> f64 {
+    use vtinv::model::assembly::MatrixValues;
+    use vtinv::model::forces::MatrixCoefficients;
+    use vtinv::model::V3;
+    let (body, sys) = (&model.body, &model.system);
+    let nr = 3 * sys.dofs.n_reduced();
+    let mut force = vec![V3::zeros(); body.rest.len()];
+    let mut maxwell = vec![0.0; body.fibres.len()];
+    let mut lengths = vec![0.0; body.fibres.len()];
+    let mut matrix = MatrixValues::zeros(&sys.pattern);
+    let coeffs = MatrixCoefficients {
+        mass: 1.0,
+        damping: 0.0,
+        stiffness: 1.0,
+        exact_geometric: true,
+    };
+    sys.evaluate(
+        body,
+        &body.rest,
+        None,
+        &model.rest_map(),
+        None,
+        &mut maxwell,
+        &mut lengths,
+        &mut force,
+        Some((&mut matrix, coeffs)),
+    );
+    let stiffness: Vec<f64> = (0..nr)
+        .map(|i| {
+            let s = sys.pattern.slot(i / 3, i / 3).unwrap();
+            matrix.values[s.base as usize + (i % 3) * (s.stride as usize + 1)]
+        })
+        .collect();
+    sys.evaluate(
+        body,
+        x,
+        None,
+        map,
+        None,
+        &mut maxwell,
+        &mut lengths,
+        &mut force,
+        None,
+    );
+    let mut r = vec![0.0; nr];
+    sys.dofs.project_forces(&force, &mut r);
+    r.iter().zip(&stiffness).fold(0.0f64, |m, (r, k)| {
+        m.max(r.abs() / k.max(f64::MIN_POSITIVE))
+    })
+}
+
+/// MAPs on which the static solver used to report `Converged` with a residual force of
+/// 1e5 dyne (a line search cut the step to nothing, and the tiny step passed the update
+/// criterion), plus ordinary ones. Inputs only: the test checks the solver's contract, not
+/// a particular outcome.
+const TRAP_MAPS: [[f64; 22]; 3] = [
+    [
+        0.41192748898174614,
+        0.455408270820044,
+        0.0,
+        0.6536443518707529,
+        0.4803754297317937,
+        0.0,
+        0.894351776340045,
+        0.9128917671041563,
+        0.18418184912297875,
+        0.288252713275142,
+        0.8905906049767509,
+        0.48953615070786327,
+        0.7198600607225671,
+        0.3438766549341381,
+        0.22870327280834318,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.23283413506578654,
+    ],
+    [
+        0.37851804855745286,
+        0.9309543265262619,
+        0.0,
+        0.6945078274002299,
+        0.7062816262478009,
+        0.0,
+        0.8473404847318307,
+        0.34725089429412037,
+        0.5624595478875563,
+        0.13862520118709654,
+        0.5673177641583607,
+        0.8321994299767539,
+        0.9127743652788922,
+        0.14566628457978367,
+        0.032256995979696515,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.9217228185152635,
+    ],
+    [
+        0.0,
+        0.0,
+        0.6373994181993891,
+        0.0,
+        0.0,
+        0.06864803399805465,
+        0.0,
+        0.0,
+        0.0,
+        0.18876496404492749,
+        0.12585564086336795,
+        0.0,
+        0.0,
+        0.0,
+        0.029448074271650516,
+        0.20318482927124287,
+        0.134372501218901,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.09955610566919754,
+    ],
+];
+
+/// Relative agreement of the solver's reported scaled residual with the one recomputed here.
+const SCALED_RESIDUAL_AGREEMENT: f64 = 1e-6;
+
+#[test]
+fn static_solves_report_converged_only_with_a_small_residual() {
+    use vtinv::model::{static_equilibrium, StaticSettings, StaticStatus};
+    let fwd = forward();
+    let model = &fwd.model;
+    let settings = StaticSettings::default();
+    assert_eq!(TRAP_MAPS[0].len(), model.muscle_names().len());
+    let mut converged = 0;
+    for (k, map) in TRAP_MAPS.iter().enumerate() {
+        let sol = static_equilibrium(model, &map.to_vec(), None, &settings).unwrap();
+        let scaled = scaled_residual_cm(model, map, &sol.positions);
+        assert!(
+            (sol.scaled_residual_cm - scaled).abs()
+                <= SCALED_RESIDUAL_AGREEMENT * scaled.max(1e-12),
+            "MAP {k}: reported scaled residual {} cm, recomputed {scaled} cm",
+            sol.scaled_residual_cm
+        );
+        if sol.status == StaticStatus::Converged {
+            converged += 1;
+            assert!(
+                scaled <= settings.residual_tolerance_cm,
+                "MAP {k}: Converged in {} iterations with a residual of {scaled:.2e} cm \
+                 (force norm {:.3e} dyne), above {:.0e} cm",
+                sol.iterations,
+                sol.residual,
+                settings.residual_tolerance_cm
+            );
+        }
+        // The codebook pipeline flags the same thing.
+        let data = fwd.evaluate(map.as_ref());
+        assert_eq!(
+            data.flags.contains(Flags::NON_CONVERGENCE),
+            sol.status != StaticStatus::Converged,
+            "MAP {k}"
+        );
+    }
+    assert!(converged >= 1, "the ordinary MAP must converge");
 }

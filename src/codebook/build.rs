@@ -1,15 +1,20 @@
 //! The codebook build driver: parallel, shardable, resumable.
 //!
-//! ## Sharding
-//! Shard `i` of `n` owns the **contiguous** entry range
-//! `floor(i·N/n) .. floor((i+1)·N/n)` ([`Shard::range`]), so merging shards is a concatenation
-//! of their records and a merged file is byte-identical to an unsharded build.
+//! ## Groups and sharding
+//! The entries `0..N` are cut into groups of the model's [`ForwardModel::group_size`] `G`
+//! (`g·G .. (g+1)·G`, the last one shorter), evaluated together by
+//! [`ForwardModel::evaluate_group`] (the real model warm-starts static solves inside a group).
+//! Shard `i` of `n` owns the **contiguous** groups `floor(i·NG/n) .. floor((i+1)·NG/n)` of the
+//! `NG = ceil(N/G)` groups ([`Shard::range_grouped`]; with `G = 1` the entries
+//! `floor(i·N/n) .. floor((i+1)·N/n)`), so merging shards is a concatenation of their records
+//! and a merged file is byte-identical to an unsharded build.
 //!
 //! ## Chunks and parallelism
-//! A shard's range is cut into chunks of `chunk_size` entries (the last one shorter). Chunks
-//! are computed in parallel with rayon (entries of a chunk in order, by one thread); results
-//! never depend on the thread count because entry `k`'s MAP depends only on
-//! `(seed, k, N, spec)` and the model is a pure function.
+//! A shard's range is cut into chunks of `chunk_size` entries rounded up to a multiple of `G`
+//! (the last one shorter), so a chunk holds whole groups. Chunks are computed in parallel with
+//! rayon (the groups of a chunk in order, by one thread) and appended to the journal as each
+//! finishes; results never depend on the thread count because entry `k`'s MAP depends only on
+//! `(seed, k, N, spec)` and the model is a pure function of a group's MAPs.
 //!
 //! ## Journal and resume
 //! While building, completed chunks are appended to the journal `OUT.partial`:
@@ -34,6 +39,8 @@ use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, IsTerminal, Read, Seek, SeekFrom, Write};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 use std::time::Instant;
 
 /// Journal magic bytes.
@@ -70,9 +77,21 @@ impl Shard {
         Shard::new(i, n)
     }
 
-    /// Entries owned by this shard in a build of `n_total` entries.
+    /// Entries owned by this shard in a build of `n_total` entries of independent entries
+    /// (group size 1).
     pub fn range(&self, n_total: u64) -> Range<u64> {
-        let f = |i: u32| (n_total as u128 * i as u128 / self.count as u128) as u64;
+        self.range_grouped(n_total, 1)
+    }
+
+    /// Entries owned by this shard in a build of `n_total` entries evaluated in groups of
+    /// `group` (`>= 1`): whole groups only, so no group is split between shards.
+    pub fn range_grouped(&self, n_total: u64, group: u64) -> Range<u64> {
+        let group = group.max(1);
+        let n_groups = n_total.div_ceil(group);
+        let f = |i: u32| {
+            let g = (n_groups as u128 * i as u128 / self.count as u128) as u64;
+            g.saturating_mul(group).min(n_total)
+        };
         f(self.index)..f(self.index + 1)
     }
 }
@@ -90,7 +109,8 @@ pub struct BuildOptions {
     pub resume: bool,
     /// Show a progress bar (only if stderr is a terminal).
     pub progress: bool,
-    /// Entries per chunk (journal granularity; does not change the output file).
+    /// Entries per chunk (journal granularity, rounded up to whole groups of the model; does
+    /// not change the output file).
     pub chunk_size: usize,
     /// Test hook: stop with [`CodebookError::Interrupted`] after computing this many chunks
     /// in this run (the journal is kept, as after a kill).
@@ -168,19 +188,32 @@ fn check_output(layout: &EntryLayout, entry: u64, d: &EntryData) -> Result<Flags
     Ok(flags)
 }
 
-/// Compute the encoded records of entries `range`.
+/// Compute the encoded records of entries `range` (whole groups of `group` entries, starting
+/// at a group boundary).
 fn compute_range<M: ForwardModel + ?Sized>(
     model: &M,
     layout: &EntryLayout,
     sampler: &Sampler,
     range: Range<u64>,
+    group: u64,
 ) -> Result<Vec<u8>, CodebookError> {
     let mut out = Vec::with_capacity((range.end - range.start) as usize * layout.record_bytes());
-    for k in range {
-        let map = sampler.map(k);
-        let mut d = model.evaluate(&map);
-        d.flags = check_output(layout, k, &d)?;
-        encode_record(layout, &map, &d, &mut out);
+    let mut a = range.start;
+    while a < range.end {
+        let b = (a + group).min(range.end);
+        let maps: Vec<Vec<f64>> = (a..b).map(|k| sampler.map(k)).collect();
+        let data = model.evaluate_group(&maps);
+        if data.len() != maps.len() {
+            return Err(CodebookError::ModelOutput {
+                entry: a,
+                reason: format!("{} results for a group of {} MAPs", data.len(), maps.len()),
+            });
+        }
+        for ((k, map), mut d) in (a..b).zip(&maps).zip(data) {
+            d.flags = check_output(layout, k, &d)?;
+            encode_record(layout, map, &d, &mut out);
+        }
+        a = b;
     }
     Ok(out)
 }
@@ -345,8 +378,8 @@ fn progress_bar(show: bool, len: u64, done: u64) -> indicatif::ProgressBar {
 
 /// Build a codebook (or one shard of it) into `out`.
 ///
-/// Entry `k` of the build is `model.evaluate(map_k)` with `map_k` from
-/// [`Sampler::map`](super::sampling::Sampler::map). See the module documentation for sharding,
+/// Entry `k` of the build is the result for `map_k` of `model.evaluate_group` over the MAPs of
+/// its group, `map_k` from [`Sampler::map`](super::sampling::Sampler::map). See the module documentation for sharding,
 /// chunks and the resume journal. Runs on the current rayon pool (use
 /// `ThreadPool::install` to choose the thread count).
 pub fn build<M: ForwardModel + ?Sized>(
@@ -363,9 +396,15 @@ pub fn build<M: ForwardModel + ?Sized>(
         return Err(CodebookError::Spec("chunk size must be at least 1".into()));
     }
     let sampler = Sampler::new(spec, opts.seed, opts.n_entries)?;
+    let group = model.group_size() as u64;
+    if group == 0 {
+        return Err(CodebookError::Spec(
+            "the forward model's group size must be at least 1".into(),
+        ));
+    }
     let shard = opts.shard.unwrap_or(Shard { index: 0, count: 1 });
     let shard = Shard::new(shard.index, shard.count)?;
-    let range = shard.range(opts.n_entries);
+    let range = shard.range_grouped(opts.n_entries, group);
     let header = CodebookHeader {
         fingerprint: model.fingerprint(),
         spec_hash: spec.hash(),
@@ -378,7 +417,8 @@ pub fn build<M: ForwardModel + ?Sized>(
         layout: layout.clone(),
     };
     let header_bytes = header.encode();
-    let cs = opts.chunk_size as u64;
+    // Whole groups per chunk; the shard starts at a group boundary, so every chunk does too.
+    let cs = (opts.chunk_size as u64).div_ceil(group) * group;
     let n_in = range.end - range.start;
     let n_chunks = n_in.div_ceil(cs);
     let chunk_range = |c: u64| {
@@ -395,8 +435,8 @@ pub fn build<M: ForwardModel + ?Sized>(
     };
     let rec = layout.record_bytes() as u64;
     let jpath = journal_path(out);
-    let jheader = journal_header(opts.chunk_size, &header_bytes);
-    let mut journal = Journal::open(&jpath, &jheader, opts.resume, &chunk_len, rec)?;
+    let jheader = journal_header(cs as usize, &header_bytes);
+    let journal = Journal::open(&jpath, &jheader, opts.resume, &chunk_len, rec)?;
 
     let chunks_reused = journal.chunks.len();
     let pending: Vec<u64> = (0..n_chunks)
@@ -405,37 +445,36 @@ pub fn build<M: ForwardModel + ?Sized>(
     let reused_entries: u64 = journal.chunks.keys().filter_map(|&c| chunk_len(c)).sum();
     let pb = progress_bar(opts.progress, n_in, reused_entries);
 
-    let batch = (rayon::current_num_threads() * 4).max(1);
-    let mut computed = 0usize;
-    let mut entries_computed = 0u64;
-    let mut i = 0;
-    while i < pending.len() {
-        let mut take = batch.min(pending.len() - i);
-        if let Some(limit) = opts.stop_after_chunks {
-            take = take.min(limit.saturating_sub(computed));
-            if take == 0 {
-                journal.flush()?;
-                pb.abandon();
-                return Err(CodebookError::Interrupted {
-                    chunks_done: computed,
-                });
-            }
-        }
-        let ids = &pending[i..i + take];
-        let results: Vec<Result<Vec<u8>, CodebookError>> = ids
-            .par_iter()
-            .map(|&c| compute_range(model, &layout, &sampler, chunk_range(c)))
-            .collect();
-        for (&c, r) in ids.iter().zip(results) {
-            let payload = r?;
-            let n = chunk_range(c).end - chunk_range(c).start;
-            journal.append(c, n, &payload)?;
-            entries_computed += n;
-            pb.inc(n);
-        }
-        journal.flush()?;
-        computed += take;
-        i += take;
+    // Chunks go to the journal as they finish (any order: the journal is indexed by chunk),
+    // so no thread waits for the slowest chunk of a batch.
+    let todo: &[u64] = match opts.stop_after_chunks {
+        Some(limit) => &pending[..limit.min(pending.len())],
+        None => &pending,
+    };
+    let journal = Mutex::new(journal);
+    let entries_computed = AtomicU64::new(0);
+    let outcome: Result<(), CodebookError> = todo.par_iter().try_for_each(|&c| {
+        let r = chunk_range(c);
+        let payload = compute_range(model, &layout, &sampler, r.clone(), group)?;
+        let n = r.end - r.start;
+        let mut j = journal.lock().unwrap_or_else(|e| e.into_inner());
+        j.append(c, n, &payload)?;
+        j.flush()?;
+        drop(j);
+        entries_computed.fetch_add(n, Ordering::Relaxed);
+        pb.inc(n);
+        Ok(())
+    });
+    let mut journal = journal.into_inner().unwrap_or_else(|e| e.into_inner());
+    journal.flush()?;
+    outcome?;
+    let computed = todo.len();
+    let entries_computed = entries_computed.into_inner();
+    if todo.len() < pending.len() {
+        pb.abandon();
+        return Err(CodebookError::Interrupted {
+            chunks_done: computed,
+        });
     }
     pb.finish_and_clear();
 

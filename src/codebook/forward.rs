@@ -2,8 +2,12 @@
 //!
 //! [`ModelForward`] wraps a [`Model`] and a [`TractGrid`] (built once) and implements
 //! [`ForwardModel`]. One evaluation:
-//! 1. [`static_equilibrium`] from the rest shape with [`StaticSettings::default`]; a status
-//!    other than `Converged` sets [`Flags::NON_CONVERGENCE`] (the shape is still evaluated);
+//! 1. [`static_equilibrium`] with [`StaticSettings::default`], from the rest shape
+//!    ([`ForwardModel::evaluate`]) or, in codebook builds, from the equilibrium of the nearest
+//!    already solved entry of the same warm-start group ([`WARM_GROUP`] entries,
+//!    [`ForwardModel::evaluate_group`]); a status other than `Converged` (which requires the
+//!    solver's residual criterion) sets [`Flags::NON_CONVERGENCE`] (the shape is still
+//!    evaluated);
 //! 2. [`TractGrid::area_function`] of the equilibrium shape (the OO activation drives the lip
 //!    tube), resampled to [`N_SECTIONS`] equal-length sections (`TractShape::resampled`);
 //! 3. [`area_function_of`] and a per-thread [`FormantSolver`] with default settings: F1-F4 and
@@ -21,7 +25,7 @@
 //! [`ModelForward::fingerprint`] hashes the speaker fingerprint (every speaker parameter),
 //! [`MODEL_REVISION`] (bumped when the mechanics change shapes), [`FORWARD_REVISION`] (bumped
 //! when this pipeline changes), the number of sections and the `Debug` text of the tract,
-//! static, transfer and formant settings. A codebook is stale (refused by
+//! static, transfer and formant settings and the warm-start group size. A codebook is stale (refused by
 //! [`super::read_expecting`]) when any of those changes.
 //!
 //! ## Default sampling ([`default_sampling`])
@@ -46,7 +50,12 @@ use std::cell::RefCell;
 
 /// Revision of this forward pipeline: bump it when [`ModelForward::evaluate`] changes what it
 /// stores (e.g. point definitions, flag rules, resampling).
-pub const FORWARD_REVISION: u32 = 1;
+pub const FORWARD_REVISION: u32 = 2;
+/// Entries per warm-start group of codebook builds ([`ForwardModel::group_size`]): larger
+/// groups give each static solve a nearer solved neighbour (mean Newton iterations per entry
+/// 12.3 from rest, 8.5 with groups of 64, 6.7 with 256, measured on 512 default-sampling
+/// entries), smaller ones allow finer sharding (a shard owns whole groups).
+pub const WARM_GROUP: usize = 256;
 /// Area-function sections stored per entry.
 pub const N_SECTIONS: usize = 40;
 /// Stored points (mm, incisor frame).
@@ -99,6 +108,7 @@ pub struct ModelForward {
     transfer: TransferSettings,
     formant_settings: FormantSettings,
     muscle_names: Vec<String>,
+    group: usize,
     fingerprint: u64,
 }
 
@@ -124,14 +134,7 @@ impl ModelForward {
         let transfer = TransferSettings::default();
         let formant_settings = FormantSettings::default();
         let muscle_names = model.muscle_names();
-        let text = format!(
-            "vtinv-forward-{FORWARD_REVISION}|speaker={:016x}|model={MODEL_REVISION}|\
-             sections={N_SECTIONS}|points={POINT_NAMES:?}|tract={tract_settings:?}|\
-             statics={statics:?}|transfer={transfer:?}|formants={formant_settings:?}",
-            model.body.speaker_fingerprint
-        );
-        let fingerprint = fnv1a64(text.as_bytes());
-        Ok(ModelForward {
+        let mut forward = ModelForward {
             model,
             grid,
             tract_settings,
@@ -139,8 +142,39 @@ impl ModelForward {
             transfer,
             formant_settings,
             muscle_names,
-            fingerprint,
-        })
+            group: WARM_GROUP,
+            fingerprint: 0,
+        };
+        forward.fingerprint = forward.compute_fingerprint();
+        Ok(forward)
+    }
+
+    /// The same model with another warm-start group size (at least 1; 1 solves every entry
+    /// from the rest shape). The group size changes the entries, so it is in the fingerprint.
+    pub fn with_group_size(mut self, group: usize) -> Result<ModelForward, ModelError> {
+        if group == 0 {
+            return Err(ModelError::Parameter(
+                "warm-start group size must be at least 1".into(),
+            ));
+        }
+        self.group = group;
+        self.fingerprint = self.compute_fingerprint();
+        Ok(self)
+    }
+
+    fn compute_fingerprint(&self) -> u64 {
+        let text = format!(
+            "vtinv-forward-{FORWARD_REVISION}|speaker={:016x}|model={MODEL_REVISION}|\
+             sections={N_SECTIONS}|points={POINT_NAMES:?}|tract={:?}|statics={:?}|\
+             transfer={:?}|formants={:?}|group={}",
+            self.model.body.speaker_fingerprint,
+            self.tract_settings,
+            self.statics,
+            self.transfer,
+            self.formant_settings,
+            self.group
+        );
+        fnv1a64(text.as_bytes())
     }
 
     /// The tract settings of the area functions.
@@ -242,6 +276,52 @@ impl ForwardModel for ModelForward {
 
     fn evaluate(&self, map: &[f64]) -> EntryData {
         self.evaluate_from(map, None).0
+    }
+
+    fn group_size(&self) -> usize {
+        self.group
+    }
+
+    /// Warm starts inside the group, in the order of Prim's algorithm from the rest MAP: the
+    /// next entry solved is the unsolved one nearest (Euclidean, MAP space) to the rest MAP or
+    /// to an already converged entry, and its static solve starts from that one's equilibrium.
+    /// Ties go to the lower entry. Non-converged shapes are never used as starts.
+    fn evaluate_group(&self, maps: &[Vec<f64>]) -> Vec<EntryData> {
+        let n = maps.len();
+        let dist2 =
+            |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum() };
+        // Nearest start of each entry so far: squared distance and the solved entry (None:
+        // the rest shape, whose MAP is all zeros).
+        let mut best: Vec<f64> = maps.iter().map(|m| m.iter().map(|v| v * v).sum()).collect();
+        let mut parent: Vec<Option<usize>> = vec![None; n];
+        let mut shapes: Vec<Option<Vec<V3>>> = vec![None; n];
+        let mut out: Vec<Option<EntryData>> = vec![None; n];
+        for _ in 0..n {
+            let mut j = usize::MAX;
+            for i in 0..n {
+                if out[i].is_none() && (j == usize::MAX || best[i] < best[j]) {
+                    j = i;
+                }
+            }
+            let start = parent[j].and_then(|p| shapes[p].as_deref());
+            let (data, shape) = self.evaluate_from(&maps[j], start);
+            if !data.flags.contains(Flags::NON_CONVERGENCE) {
+                for i in 0..n {
+                    if out[i].is_none() && i != j {
+                        let d = dist2(&maps[i], &maps[j]);
+                        if d < best[i] {
+                            best[i] = d;
+                            parent[i] = Some(j);
+                        }
+                    }
+                }
+                shapes[j] = shape;
+            }
+            out[j] = Some(data);
+        }
+        out.into_iter()
+            .map(|d| d.unwrap_or_else(|| self.failed(Flags::NON_CONVERGENCE)))
+            .collect()
     }
 }
 

@@ -236,6 +236,21 @@ pub trait ForwardModel: Sync {
     /// Run the model for one MAP (`map.len() == layout().muscle_names.len()`, values in [0, 1]).
     /// Failures are reported through [`EntryData::flags`], not by panicking.
     fn evaluate(&self, map: &[f64]) -> EntryData;
+
+    /// Entries evaluated together by [`ForwardModel::evaluate_group`]: the build cuts the entry
+    /// index range into groups `g·G .. (g+1)·G` (the last one shorter) and never splits a
+    /// group between shards or threads, so a model may share work inside a group (e.g. warm
+    /// starts of its static solves) and files stay independent of sharding and threads.
+    /// Must be at least 1; 1 (the default) means entries are independent.
+    fn group_size(&self) -> usize {
+        1
+    }
+
+    /// Evaluate one whole group of MAPs (in entry order), one result per MAP. The result must
+    /// be a pure function of the group's MAPs. The default evaluates each MAP alone.
+    fn evaluate_group(&self, maps: &[Vec<f64>]) -> Vec<EntryData> {
+        maps.iter().map(|m| self.evaluate(m)).collect()
+    }
 }
 
 /// FNV-1a 64-bit hash: a small, stable hash for fingerprints of specifications (stable across

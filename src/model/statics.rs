@@ -121,10 +121,13 @@ fn return_solver(system: &Arc<System>, solver: SpdSolver) {
     SOLVER_CACHE.with(|c| *c.borrow_mut() = Some((Arc::downgrade(system), solver)));
 }
 
+/// A system and its [`residual_scale`].
+type ScaleEntry = (Weak<System>, Rc<Vec<f64>>);
+
 thread_local! {
     /// [`residual_scale`] of the last system of this thread (one assembly per thread, not per
     /// solve).
-    static SCALE_CACHE: RefCell<Option<(Weak<System>, Rc<Vec<f64>>)>> = const { RefCell::new(None) };
+    static SCALE_CACHE: RefCell<Option<ScaleEntry>> = const { RefCell::new(None) };
 }
 
 fn cached_residual_scale(model: &Model) -> Rc<Vec<f64>> {
@@ -388,7 +391,7 @@ pub fn static_equilibrium(
             step.copy_from_slice(&rhs);
             solver.solve_in_place(&mut step);
             let largest = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            if inner > 0 && !(largest <= CHORD_CONTRACTION * prev_largest) {
+            if inner > 0 && (largest > CHORD_CONTRACTION * prev_largest || largest.is_nan()) {
                 break;
             }
             let contracted = inner == 0 || largest <= 0.5 * prev_largest;
