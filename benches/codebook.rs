@@ -1,12 +1,17 @@
-//! Codebook benchmarks: k-NN query rate over 1M entries (goal >= 10 000 queries/s, k = 20) and
+//! Codebook benchmarks: k-NN query rate over 1M entries (goal >= 10 000 queries/s, k = 20),
 //! build throughput with the toy model (driver overhead: sampling, encoding, journal, final
-//! file).
+//! file) and with the real model (a 512-entry build with the default sampling: two
+//! warm-start groups, on the default rayon pool).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;
 use vtinv::codebook::sampling::SplitMix64;
 use vtinv::codebook::toy::ToyModel;
-use vtinv::codebook::{build, BuildOptions, FormantIndex, FormantSpace, SamplingSpec};
+use vtinv::codebook::{
+    build, default_sampling, BuildOptions, FormantIndex, FormantSpace, ForwardModel, ModelForward,
+    SamplingSpec,
+};
+use vtinv::model::Speaker;
 
 fn random_formants(rng: &mut SplitMix64) -> [f64; 3] {
     [
@@ -60,5 +65,22 @@ fn build_throughput(c: &mut Criterion) {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-criterion_group!(benches, knn, build_throughput);
+fn build_real_model(c: &mut Criterion) {
+    let dir = std::env::temp_dir().join(format!("vtinv-cbbench-real-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let model = ModelForward::default_male().unwrap();
+    let spec = default_sampling(&model.layout(), &Speaker::default_male()).unwrap();
+    let n = 512u64;
+    let out = dir.join("real.vtcb");
+    let mut g = c.benchmark_group("build_real_model");
+    g.throughput(Throughput::Elements(n));
+    g.sample_size(10);
+    g.bench_function("512_entries", |b| {
+        b.iter(|| black_box(build(&model, &spec, &BuildOptions::new(1, n), &out).unwrap()))
+    });
+    g.finish();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+criterion_group!(benches, knn, build_throughput, build_real_model);
 criterion_main!(benches);

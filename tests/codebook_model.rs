@@ -424,3 +424,103 @@ fn static_solves_report_converged_only_with_a_small_residual() {
     }
     assert!(converged >= 1, "the ordinary MAP must converge");
 }
+
+/// How close the static model gets to each male vowel mean: a pattern search over MAPs (the
+/// default sampling's ranges and antagonist rule), started from the default codebook entry
+/// nearest to the target, minimising `max(|ΔF1|/F1, |ΔF2|/F2)`. Each step tries every muscle
+/// at ± the step size (static solve warm-started from the current best shape) and keeps the
+/// best improvement; the step halves when nothing improves. This is how the searched
+/// `VOWEL_CENTRES` were found. A study, not a check (slow):
+/// `cargo test --release --test codebook_model vowel_reach -- --ignored --nocapture`
+/// (optionally `VTINV_REACH=u` to search only targets whose name contains `u`).
+#[test]
+#[ignore]
+fn vowel_reach() {
+    use vtinv::codebook::apply_antagonist_rule;
+    const EVALUATIONS: usize = 400;
+    const FIRST_STEP: f64 = 0.2;
+    const LAST_STEP: f64 = 0.01;
+    let fwd = forward();
+    let spec = default_sampling(&fwd.layout(), &Speaker::default_male()).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cb = codebook::read(&root.join("codebooks/default.vtcb")).unwrap();
+    let csv = std::fs::read_to_string(root.join("tests/data/male_vowel_formants.csv")).unwrap();
+    let only = std::env::var("VTINV_REACH").ok();
+    let names = fwd.layout().muscle_names;
+    let err =
+        |f1: f64, f2: f64, t1: f64, t2: f64| ((f1 - t1) / t1).abs().max(((f2 - t2) / t2).abs());
+    for line in csv
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("source"))
+    {
+        let f: Vec<&str> = line.split(',').collect();
+        let name = format!("{}/{}", f[0], f[1]);
+        if only.as_ref().is_some_and(|o| !name.contains(o.as_str())) {
+            continue;
+        }
+        let (t1, t2): (f64, f64) = (f[2].parse().unwrap(), f[3].parse().unwrap());
+        let start = cb
+            .iter()
+            .filter(|e| e.flags.is_valid())
+            .min_by(|a, b| {
+                let ea = err(a.formants[0] as f64, a.formants[1] as f64, t1, t2);
+                let eb = err(b.formants[0] as f64, b.formants[1] as f64, t1, t2);
+                ea.total_cmp(&eb)
+            })
+            .unwrap();
+        let mut map: Vec<f64> = start.map.iter().map(|&v| v as f64).collect();
+        let (d, mut shape) = fwd.evaluate_from(&map, None);
+        let mut best = if d.flags.is_valid() {
+            err(d.formants[0], d.formants[1], t1, t2)
+        } else {
+            f64::INFINITY
+        };
+        let mut best_f = d.formants;
+        let (mut step, mut evals) = (FIRST_STEP, 1);
+        while evals < EVALUATIONS && step > LAST_STEP {
+            let mut improved = false;
+            for j in (0..map.len()).filter(|&j| spec.ranges[j][1] > 0.0) {
+                for s in [step, -step] {
+                    let mut m = map.clone();
+                    m[j] = (m[j] + s).clamp(spec.ranges[j][0], spec.ranges[j][1]);
+                    if m[j] == map[j] {
+                        continue;
+                    }
+                    // The muscle moved wins over its antagonists.
+                    for &(a, b) in &spec.antagonists {
+                        if a == j {
+                            m[b] = 0.0;
+                        }
+                        if b == j {
+                            m[a] = 0.0;
+                        }
+                    }
+                    apply_antagonist_rule(&mut m, &spec.antagonists);
+                    let (d, sh) = fwd.evaluate_from(&m, shape.as_deref());
+                    evals += 1;
+                    let e = err(d.formants[0], d.formants[1], t1, t2);
+                    if d.flags.is_valid() && e < best {
+                        (best, best_f, map, shape, improved) = (e, d.formants, m, sh, true);
+                    }
+                }
+            }
+            if !improved {
+                step *= 0.5;
+            }
+        }
+        let active: Vec<String> = map
+            .iter()
+            .zip(&names)
+            .filter(|(v, _)| **v > 0.01)
+            .map(|(v, n)| format!("{n}={v:.2}"))
+            .collect();
+        println!(
+            "{name:28} ({t1:.0}, {t2:.0}) Hz: reached {:.1} % at ({:.0}, {:.0}) Hz after {evals} \
+             solves: {}",
+            100.0 * best,
+            best_f[0],
+            best_f[1],
+            active.join(" ")
+        );
+    }
+}

@@ -77,7 +77,16 @@ pub const JAW_CLOSERS: [&str; 4] = ["TEa", "TEp", "MP", "LPs"];
 pub const JAW_CLOSER_MAX: f64 = 0.8;
 
 /// Vowel-like centre MAPs of the default sampling: (label, (muscle, activation) pairs).
-pub const VOWEL_CENTRES: [(&str, &[(&str, f64)]); 8] = [
+///
+/// The first eight are hand-made vowel postures. The others were found by a pattern search
+/// over MAPs (default ranges and antagonist rule) on this static model, started from the
+/// default codebook entry nearest to a male vowel mean and minimising
+/// `max(|ΔF1|/F1, |ΔF2|/F2)` (the ignored test `vowel_reach` in `tests/codebook_model.rs`);
+/// the label gives the target and the error the search reached. They put entries where the
+/// hand-made centres and the uniform part leave holes in the model's vowel space. (Optima for
+/// Japanese /a/, Hillenbrand /i/ and /e/ were tried too and left out: 24-90 % of the entries
+/// around them did not converge, and they improved those vowels by under 2 points.)
+pub const VOWEL_CENTRES: [(&str, &[(&str, f64)]); 14] = [
     ("i", &[("GGp", 0.8), ("TEa", 0.3)]),
     (
         "i+",
@@ -92,11 +101,113 @@ pub const VOWEL_CENTRES: [(&str, &[(&str, f64)]); 8] = [
         &[("SG", 0.9), ("GGp", 0.3), ("OO", 1.0), ("TEa", 0.3)],
     ),
     ("rest", &[]),
+    // Peterson & Barney /ɔ/ (570, 840 Hz): 1.3 %.
+    (
+        "PB ɔ",
+        &[
+            ("GGa", 1.0),
+            ("HG", 0.57),
+            ("SG", 0.61),
+            ("T", 0.69),
+            ("V", 0.31),
+            ("GH", 0.78),
+            ("MH", 0.71),
+            ("DIG", 1.0),
+            ("LPs", 0.8),
+            ("OO", 0.68),
+        ],
+    ),
+    // Peterson & Barney /u/ (300, 870 Hz): 19.7 % (F2 1041 Hz; see codebooks/README.md).
+    (
+        "PB u",
+        &[
+            ("GGa", 1.0),
+            ("SG", 1.0),
+            ("IL", 1.0),
+            ("T", 1.0),
+            ("GH", 0.33),
+            ("MH", 0.38),
+            ("DIG", 0.37),
+            ("MP", 0.8),
+            ("TEp", 0.4),
+            ("OO", 1.0),
+        ],
+    ),
+    // Hillenbrand /u/ (378, 997 Hz): 4.1 %.
+    (
+        "H u",
+        &[
+            ("GGa", 1.0),
+            ("SG", 1.0),
+            ("IL", 0.17),
+            ("T", 1.0),
+            ("V", 1.0),
+            ("GH", 0.48),
+            ("MH", 0.1),
+            ("DIG", 0.89),
+            ("MP", 0.69),
+            ("OO", 1.0),
+        ],
+    ),
+    // Hillenbrand /o/ (497, 910 Hz): 0.0 %.
+    (
+        "H o",
+        &[
+            ("GGa", 0.28),
+            ("GGm", 0.49),
+            ("HG", 1.0),
+            ("SG", 0.84),
+            ("T", 0.49),
+            ("V", 0.71),
+            ("GH", 0.58),
+            ("MH", 0.81),
+            ("DIG", 1.0),
+            ("LPs", 0.8),
+            ("TEp", 0.1),
+            ("OO", 0.88),
+        ],
+    ),
+    // Hillenbrand /ɔ/ (652, 997 Hz): 3.4 %.
+    (
+        "H ɔ",
+        &[
+            ("GGa", 0.59),
+            ("GGm", 0.17),
+            ("HG", 1.0),
+            ("SG", 1.0),
+            ("IL", 0.56),
+            ("T", 1.0),
+            ("V", 0.22),
+            ("GH", 0.34),
+            ("MH", 0.71),
+            ("DIG", 0.87),
+            ("LPi", 0.63),
+            ("LPs", 0.47),
+            ("OO", 0.31),
+        ],
+    ),
+    // Peterson & Barney /ɑ/ (730, 1090 Hz): 6.3 %.
+    (
+        "PB ɑ",
+        &[
+            ("GGa", 0.68),
+            ("GGm", 0.89),
+            ("HG", 0.8),
+            ("SG", 0.09),
+            ("IL", 0.58),
+            ("GH", 0.24),
+            ("MH", 0.12),
+            ("DIG", 1.0),
+            ("LPi", 0.2),
+            ("LPs", 0.64),
+        ],
+    ),
 ];
 /// Fraction of entries drawn around [`VOWEL_CENTRES`].
 pub const CENTRE_FRACTION: f64 = 0.6;
-/// Ball radius (activation units) around each centre.
-pub const CENTRE_RADIUS: f64 = 0.5;
+/// Ball radius (activation units) around each centre. Points are uniform in the 22-D ball,
+/// so nearly all lie close to its surface: 0.3 keeps them near the vowel postures.
+pub const CENTRE_RADIUS: f64 = 0.3;
 
 /// The real model as a codebook [`ForwardModel`].
 #[derive(Debug, Clone)]
