@@ -89,9 +89,11 @@ pub struct StaticSolution {
 /// the Jacobi estimate ignores the coupling that the Newton step accounts for.
 pub const RESIDUAL_TOLERANCE_CM: f64 = 1e-4;
 /// Default [`StaticSettings::stall_limit`]. Solves with such runs of cut steps cycle between
-/// two shapes (the damping at its largest, each step cut to a thousandth) and did not converge
-/// within 60 iterations in a codebook sample, while converging solves never had such a run.
-pub const STALL_LIMIT: usize = 10;
+/// two shapes (the damping at its largest, each step cut to a thousandth): in a 600-entry
+/// codebook sample, all that had ten also failed with no limit, in 60 iterations. On 1024
+/// warm-started codebook entries, limits of 10, 6 and 4 left 71, 70 and 70 unconverged, with
+/// 6.08, 5.72 and 5.59 iterations per entry; 6 keeps a margin.
+pub const STALL_LIMIT: usize = 6;
 
 /// Chord steps (same factorisation, new forces) after each Newton step at most.
 const CHORD_STEPS: usize = 6;
