@@ -6,16 +6,24 @@
 //! * Its **muscle workspace** is the set of muscle vectors v_i: the displacement of the point
 //!   under a unit activation of muscle i alone, from the static equilibrium of the model (so it
 //!   is computed once per speaker and model version, and cached).
-//! * At every step the **articulatory vector** d = target - current position is projected on
-//!   the workspace, alpha_i = d . v_i / |v_i|^2, and only positive projections act:
-//!   beta_i = u(alpha_i) alpha_i (the paper's solution with no co-contraction). Summed over
-//!   control points, beta drives each muscle through a proportional-integral law (see
-//!   [`ControllerSettings`]); muscles whose projection is not positive relax, so antagonists
-//!   are never driven together.
+//! * When the targets change, the **hold** activation is solved (see [`hold`]): the bounded,
+//!   antagonist-free activations that statically put the points on their targets, or on the
+//!   nearest reachable points, which the controller then aims at (so an unreachable target
+//!   ends at the nearest reachable point instead of winding the controller up).
+//! * At every step the **articulatory vector** d = aim - predicted position is projected on
+//!   the workspace, alpha_i = d . v_i / |v_i|^2. Only positive projections add activation
+//!   (beta_i = u(alpha_i) alpha_i, the paper's solution with no co-contraction); a negative
+//!   projection relaxes the muscle below its hold. The command is hold + gain x projection,
+//!   so a far target is driven at full activation first and the drive falls back to the
+//!   hold as the point arrives (overdrive, then settle). The feedback acts through the
+//!   muscles of the hold (its synergy), each weighted by its share of the hold. Of an
+//!   antagonist pair only the one with the larger drive acts.
 
+mod hold;
 mod sequence;
 mod workspace;
 
+pub use hold::{hold_activation, Hold, HoldSettings};
 pub use sequence::{PhoneTarget, TargetSequence, TimedTarget};
 pub use workspace::{ControlPoint, MuscleWorkspace};
 
@@ -33,36 +41,47 @@ pub enum ControlError {
 /// Settings of the stepwise controller, with their defaults.
 #[derive(Debug, Clone, Copy)]
 pub struct ControllerSettings {
-    /// Proportional gain: activation per unit projection (dimensionless). A projection of 1
-    /// means "one unit activation of this muscle would move the point to the target".
+    /// Proportional gain: activation added per unit projection (dimensionless), on top of the
+    /// hold, for the hold's strongest muscle (the others in proportion to their hold). A
+    /// projection of 1 means "one unit activation of this muscle would move the point to the
+    /// aim", so a gain above 1 overdrives a far target (the command saturates at 1) and the
+    /// drive decays to the hold as the error closes. 4 is the largest gain at which the
+    /// tested dorsum, tip and jaw targets settle without oscillating.
     pub proportional_gain: f64,
-    /// Integral gain (1/s): how fast a persistent projection builds up activation, so the
-    /// target is held without steady-state error.
+    /// Integral gain (1/s): the aim of each control point is shifted by the integral of its
+    /// remaining error, which removes what the hold's static prediction misses (the dynamic
+    /// network settles slightly off the static solution).
     pub integral_gain: f64,
-    /// Relaxation rate (1/s) of the integral part of a muscle whose projection is not
-    /// positive (it points away from the target).
-    pub relaxation_rate: f64,
+    /// Anti-windup: the integral shift of an aim is at most this (cm), and it restarts from
+    /// zero when the targets (and so the hold) change.
+    pub max_integral_offset_cm: f64,
     /// Velocity feedback (s): the articulatory vector is taken from the point's position
     /// predicted this far ahead at its current velocity, which damps the approach (a
     /// proportional-derivative law) and keeps the light jaw from oscillating.
     pub anticipation_s: f64,
     /// Activation dynamics (s): the activation follows the controller's command through a
-    /// first-order lag, as muscle activation follows neural excitation (20-50 ms). Without it
-    /// the command switches agonists and antagonists from step to step (chatter).
+    /// first-order lag, as muscle activation follows neural excitation. Without it the
+    /// command switches agonists and antagonists from step to step (chatter); 10 ms (the
+    /// fast end of activation rise times) because a longer lag delays the damping of the
+    /// light jaw enough to let it ring at ~10 Hz.
     pub activation_time_constant_s: f64,
     /// Time step of the simulation (s).
     pub step_s: f64,
+    /// The hold (feed-forward) solver; `hold.refinements = 0` gives the linear workspace
+    /// hold only, with no static solves.
+    pub hold: HoldSettings,
 }
 
 impl Default for ControllerSettings {
     fn default() -> Self {
         ControllerSettings {
-            proportional_gain: 1.5,
-            integral_gain: 8.0,
-            relaxation_rate: 20.0,
-            activation_time_constant_s: 0.03,
-            anticipation_s: 0.03,
+            proportional_gain: 4.0,
+            integral_gain: 10.0,
+            max_integral_offset_cm: 0.15,
+            activation_time_constant_s: 0.01,
+            anticipation_s: 0.04,
             step_s: 0.002,
+            hold: HoldSettings::default(),
         }
     }
 }
@@ -71,19 +90,30 @@ impl Default for ControllerSettings {
 #[derive(Debug, Clone)]
 pub struct Controller {
     pub settings: ControllerSettings,
-    integral: Vec<f64>,
+    /// Integral shift of each control point's aim (cm).
+    integral: Vec<[f64; 2]>,
     activation: Vec<f64>,
     previous_positions: Option<Vec<[f64; 2]>>,
+    hold: Option<Hold>,
 }
 
 impl Controller {
     pub fn new(n_muscles: usize, settings: ControllerSettings) -> Controller {
         Controller {
             settings,
-            integral: vec![0.0; n_muscles],
+            integral: Vec::new(),
             activation: vec![0.0; n_muscles],
             previous_positions: None,
+            hold: None,
         }
+    }
+
+    /// Use `hold` as the feed-forward activation and its reached points as the aims, from
+    /// now on (the integral restarts). Without a hold the controller is pure feedback on the
+    /// targets themselves.
+    pub fn set_hold(&mut self, hold: Option<Hold>) {
+        self.hold = hold;
+        self.integral.clear();
     }
 
     /// Activations for the next step, from the current control-point positions and targets.
@@ -94,59 +124,97 @@ impl Controller {
         positions: &[[f64; 2]],
         targets: &[Option<[f64; 2]>],
     ) -> Vec<f64> {
-        let n = self.integral.len();
-        let mut beta = vec![0.0; n];
-        let mut opposed = vec![false; n];
-        let h = self.settings.step_s;
-        let lead = self.settings.anticipation_s / h;
+        let n = self.activation.len();
+        let s = self.settings;
+        let h = s.step_s;
+        let lead = s.anticipation_s / h;
         let previous = self.previous_positions.replace(positions.to_vec());
+        self.integral.resize(targets.len(), [0.0; 2]);
+        let mut projection = vec![0.0; n];
+        let mut driven = vec![false; n];
         for (c, target) in targets.iter().enumerate() {
+            let (Some(p), Some(vectors)) = (positions.get(c), workspace.vectors.get(c)) else {
+                continue;
+            };
+            let hold = self.hold.as_ref();
+            // A targeted point aims at its hold's reached point (the target when reachable);
+            // free points are left alone.
             let Some(t) = target else { continue };
-            let (vx, vy) = match &previous {
-                Some(p) => (positions[c][0] - p[c][0], positions[c][1] - p[c][1]),
+            let aim = hold
+                .and_then(|hd| hd.reached.get(c).copied().flatten())
+                .unwrap_or(*t);
+            let (vx, vy) = match previous.as_ref().and_then(|q| q.get(c)) {
+                Some(q) => (p[0] - q[0], p[1] - q[1]),
                 None => (0.0, 0.0),
             };
+            let offset = &mut self.integral[c];
+            for k in 0..2 {
+                offset[k] += h * s.integral_gain * (aim[k] - p[k]);
+            }
+            let size = offset[0].hypot(offset[1]);
+            if size > s.max_integral_offset_cm && size > 0.0 {
+                let f = s.max_integral_offset_cm / size;
+                offset[0] *= f;
+                offset[1] *= f;
+            }
             let d = [
-                t[0] - positions[c][0] - lead * vx,
-                t[1] - positions[c][1] - lead * vy,
+                aim[0] + offset[0] - p[0] - lead * vx,
+                aim[1] + offset[1] - p[1] - lead * vy,
             ];
-            for (i, v) in workspace.vectors[c].iter().enumerate() {
+            // The feedback acts through the hold's synergy: each muscle's projection is
+            // weighted by its share of the hold (its hold over the hold's strongest muscle;
+            // 0 for muscles the hold leaves off), so a minor muscle whose fast response
+            // differs from its static vector (SG swings the light jaw) does not take over the
+            // approach. (Normalising per control point instead makes the weakly held tip
+            // muscles chatter in vowel sequences.) Without a hold every weight is 1.
+            let top = hold.map_or(0.0, |hd| hd.activations.iter().copied().fold(0.0, f64::max));
+            let weight = |i: usize| match hold {
+                None => 1.0,
+                Some(hd) => match hd.activations.get(i) {
+                    Some(&a) if top > 0.0 && a > 0.0 => a / top,
+                    _ => 0.0,
+                },
+            };
+            for (i, v) in vectors.iter().enumerate().take(n) {
                 let norm2 = v[0] * v[0] + v[1] * v[1];
-                if norm2 <= 0.0 {
+                let w = weight(i);
+                if norm2 <= 0.0 || w <= 0.0 {
                     continue;
                 }
-                let alpha = (d[0] * v[0] + d[1] * v[1]) / norm2;
-                if alpha > 0.0 {
-                    beta[i] += alpha;
-                } else {
-                    opposed[i] = true;
-                }
+                driven[i] = true;
+                projection[i] += w * (d[0] * v[0] + d[1] * v[1]) / norm2;
             }
         }
+        // Hold plus proportional drive; a negative projection only relaxes the muscle.
+        let mut drive: Vec<f64> = (0..n)
+            .map(|i| {
+                if !driven[i] {
+                    return 0.0;
+                }
+                let hold = self
+                    .hold
+                    .as_ref()
+                    .and_then(|hd| hd.activations.get(i).copied())
+                    .unwrap_or(0.0);
+                hold + s.proportional_gain * projection[i]
+            })
+            .collect();
         // No co-contraction (the paper's assumption): of an agonist-antagonist pair, only the
         // one with the larger drive acts; the other relaxes.
         for &[a, b] in &workspace.antagonists {
-            if beta[a] > 0.0 && beta[b] > 0.0 {
-                let weaker = if beta[a] >= beta[b] { b } else { a };
-                beta[weaker] = 0.0;
-                opposed[weaker] = true;
-            } else if beta[a] > 0.0 {
-                opposed[b] = true;
-            } else if beta[b] > 0.0 {
-                opposed[a] = true;
+            if a < n && b < n && drive[a] > 0.0 && drive[b] > 0.0 {
+                let weaker = if drive[a] >= drive[b] { b } else { a };
+                drive[weaker] = 0.0;
             }
         }
+        let lag = (h / s.activation_time_constant_s.max(h)).min(1.0);
         let mut out = vec![0.0; n];
         for i in 0..n {
-            if beta[i] > 0.0 {
-                self.integral[i] += h * self.settings.integral_gain * beta[i];
-            } else if opposed[i] {
-                self.integral[i] -= h * self.settings.relaxation_rate * self.integral[i];
-            }
-            self.integral[i] = self.integral[i].clamp(0.0, 1.0);
-            let command =
-                (self.integral[i] + self.settings.proportional_gain * beta[i]).clamp(0.0, 1.0);
-            let lag = (h / self.settings.activation_time_constant_s.max(h)).min(1.0);
+            let command = if drive[i].is_finite() {
+                drive[i].clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             self.activation[i] += lag * (command - self.activation[i]);
             out[i] = self.activation[i].clamp(0.0, 1.0);
         }
@@ -191,6 +259,10 @@ pub fn articulate(
     let mut activations = vec![0.0; model.muscle_names().len()];
     let lip_muscle = model.body.muscles.iter().position(|m| m.group == "lips");
     let mut rounding = 0.0;
+    // Holds already solved, by target set (a sequence often returns to a phone).
+    let mut holds: Vec<(Vec<Option<[f64; 2]>>, Hold)> = Vec::new();
+    let mut current: Option<Vec<Option<[f64; 2]>>> = None;
+    let mut warm: Option<Vec<V3>> = None;
     frames.push(ArticulationFrame {
         time_s: 0.0,
         positions: sim.positions().to_vec(),
@@ -200,6 +272,36 @@ pub fn articulate(
     for k in 1..=steps {
         let t = k as f64 * settings.step_s;
         let targets = sequence.targets_at(t, &workspace.points);
+        if current.as_ref() != Some(&targets) {
+            let known = holds
+                .iter()
+                .find(|(k, _)| *k == targets)
+                .map(|(_, h)| h.clone());
+            let hold = match known {
+                Some(h) => h,
+                None => {
+                    let mut base = model.rest_map();
+                    if let Some(oo) = lip_muscle {
+                        base[oo] = sequence.rounding_at(t).clamp(0.0, 1.0);
+                    }
+                    let h = hold_activation(
+                        model,
+                        workspace,
+                        &targets,
+                        &base,
+                        warm.as_deref(),
+                        &settings.hold,
+                    )?;
+                    if let Some(shape) = &h.shape {
+                        warm = Some(shape.clone());
+                    }
+                    holds.push((targets.clone(), h.clone()));
+                    h
+                }
+            };
+            controller.set_hold(Some(hold));
+            current = Some(targets.clone());
+        }
         activations = controller.activations(workspace, &points(sim.positions()), &targets);
         // The lips are not a control point: their rounding is commanded directly, through
         // the same activation lag as the other muscles.

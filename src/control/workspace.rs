@@ -80,6 +80,11 @@ pub struct MuscleWorkspace {
     pub points: Vec<ControlPoint>,
     pub muscles: Vec<String>,
     pub vectors: Vec<Vec<[f64; 2]>>,
+    /// `coupling[c][i]`: the same secant displacement of point c for every muscle i that
+    /// serves any point (a jaw muscle also carries the tongue); the hold solver needs it to
+    /// combine several targeted points. Empty in workspaces saved before it existed.
+    #[serde(default)]
+    pub coupling: Vec<Vec<[f64; 2]>>,
     /// Agonist-antagonist pairs of the speaker (muscle indices).
     pub antagonists: Vec<[usize; 2]>,
 }
@@ -146,14 +151,16 @@ impl MuscleWorkspace {
             })
             .collect();
         let mut vectors = vec![vec![[0.0; 2]; muscles.len()]; points.len()];
+        let mut coupling = vectors.clone();
         for r in displaced {
             let (i, pos) = r?;
             for (c, p) in points.iter().enumerate() {
+                coupling[c][i] = [
+                    (pos[c][0] - rest[c][0]) / WORKSPACE_PROBE_ACTIVATION,
+                    (pos[c][1] - rest[c][1]) / WORKSPACE_PROBE_ACTIVATION,
+                ];
                 if p.muscles().contains(&muscles[i].as_str()) {
-                    vectors[c][i] = [
-                        (pos[c][0] - rest[c][0]) / WORKSPACE_PROBE_ACTIVATION,
-                        (pos[c][1] - rest[c][1]) / WORKSPACE_PROBE_ACTIVATION,
-                    ];
+                    vectors[c][i] = coupling[c][i];
                 }
             }
         }
@@ -162,7 +169,19 @@ impl MuscleWorkspace {
             points: points.to_vec(),
             muscles,
             vectors,
+            coupling,
             antagonists: model.body.antagonists.clone(),
         })
+    }
+
+    /// Displacement of point c per unit activation of muscle i (the full coupling when
+    /// known, else the serving vector).
+    pub fn coupling_of(&self, c: usize, i: usize) -> [f64; 2] {
+        self.coupling
+            .get(c)
+            .and_then(|r| r.get(i))
+            .or_else(|| self.vectors.get(c).and_then(|r| r.get(i)))
+            .copied()
+            .unwrap_or([0.0; 2])
     }
 }
