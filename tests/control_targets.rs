@@ -78,6 +78,14 @@ fn controller_keeps_activations_bounded_and_antagonists_apart() {
         }
     }
     let seconds = frames.last().unwrap().time_s;
+    let busiest = (0..names.len())
+        .max_by(|&a, &b| variation[a].total_cmp(&variation[b]))
+        .unwrap();
+    println!(
+        "busiest activation: {} varies by {:.1} per second",
+        names[busiest],
+        variation[busiest] / seconds
+    );
     for (i, v) in variation.iter().enumerate() {
         // No chatter: an activation may swing 0 -> 1 -> 0 a few times per second, not more.
         assert!(

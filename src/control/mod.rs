@@ -27,6 +27,8 @@ pub use hold::{hold_activation, Hold, HoldSettings};
 pub use sequence::{PhoneTarget, TargetSequence, TimedTarget};
 pub use workspace::{ControlPoint, MuscleWorkspace};
 
+use rayon::prelude::*;
+
 use crate::model::{Model, ModelError, Simulator, SimulatorSettings, V3};
 
 /// Errors of the control layer.
@@ -259,10 +261,32 @@ pub fn articulate(
     let mut activations = vec![0.0; model.muscle_names().len()];
     let lip_muscle = model.body.muscles.iter().position(|m| m.group == "lips");
     let mut rounding = 0.0;
-    // Holds already solved, by target set (a sequence often returns to a phone).
-    let mut holds: Vec<(Vec<Option<[f64; 2]>>, Hold)> = Vec::new();
-    let mut current: Option<Vec<Option<[f64; 2]>>> = None;
-    let mut warm: Option<Vec<V3>> = None;
+    // The holds of every distinct target set (with its lip rounding) of the sequence, in
+    // order of first use, solved up front and in parallel: each is a pure function of its
+    // targets, so the result does not depend on the thread count.
+    let step_time = |k: usize| k as f64 * settings.step_s;
+    let mut keys: Vec<(Vec<Option<[f64; 2]>>, f64)> = Vec::new();
+    for k in 1..=steps {
+        let t = step_time(k);
+        let key = (
+            sequence.targets_at(t, &workspace.points),
+            sequence.rounding_at(t),
+        );
+        if keys.last() != Some(&key) && !keys.contains(&key) {
+            keys.push(key);
+        }
+    }
+    let holds: Vec<Hold> = keys
+        .par_iter()
+        .map(|(targets, r)| {
+            let mut base = model.rest_map();
+            if let Some(oo) = lip_muscle {
+                base[oo] = r.clamp(0.0, 1.0);
+            }
+            hold_activation(model, workspace, targets, &base, None, &settings.hold)
+        })
+        .collect::<Result<_, _>>()?;
+    let mut current: Option<usize> = None;
     frames.push(ArticulationFrame {
         time_s: 0.0,
         positions: sim.positions().to_vec(),
@@ -270,38 +294,15 @@ pub fn articulate(
         targets: sequence.targets_at(0.0, &workspace.points),
     });
     for k in 1..=steps {
-        let t = k as f64 * settings.step_s;
+        let t = step_time(k);
         let targets = sequence.targets_at(t, &workspace.points);
-        if current.as_ref() != Some(&targets) {
-            let known = holds
-                .iter()
-                .find(|(k, _)| *k == targets)
-                .map(|(_, h)| h.clone());
-            let hold = match known {
-                Some(h) => h,
-                None => {
-                    let mut base = model.rest_map();
-                    if let Some(oo) = lip_muscle {
-                        base[oo] = sequence.rounding_at(t).clamp(0.0, 1.0);
-                    }
-                    let h = hold_activation(
-                        model,
-                        workspace,
-                        &targets,
-                        &base,
-                        warm.as_deref(),
-                        &settings.hold,
-                    )?;
-                    if let Some(shape) = &h.shape {
-                        warm = Some(shape.clone());
-                    }
-                    holds.push((targets.clone(), h.clone()));
-                    h
-                }
-            };
-            controller.set_hold(Some(hold));
-            current = Some(targets.clone());
+        let key = (targets, sequence.rounding_at(t));
+        let index = keys.iter().position(|k| *k == key);
+        if index != current {
+            controller.set_hold(index.and_then(|i| holds.get(i)).cloned());
+            current = index;
         }
+        let targets = key.0;
         activations = controller.activations(workspace, &points(sim.positions()), &targets);
         // The lips are not a control point: their rounding is commanded directly, through
         // the same activation lag as the other muscles.
