@@ -151,12 +151,16 @@ pub fn hold_activation(
     warm: Option<&[V3]>,
     settings: &HoldSettings,
 ) -> Result<Hold, ModelError> {
-    let n = workspace.muscles.len();
+    // A workspace of another model could list more muscles than the MAP has.
+    let n = workspace.muscles.len().min(base.len());
     let mut candidates = vec![false; n];
     let mut rows_of: Vec<(usize, usize)> = Vec::new();
     for (c, t) in targets.iter().enumerate() {
         if t.is_some() && c < workspace.points.len() {
-            for (flag, v) in candidates.iter_mut().zip(workspace.vectors[c].iter()) {
+            for (flag, v) in candidates
+                .iter_mut()
+                .zip(workspace.vectors.get(c).into_iter().flatten())
+            {
                 if *v != [0.0, 0.0] {
                     *flag = true;
                 }
