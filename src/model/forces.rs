@@ -638,7 +638,7 @@ impl System {
             if len < 1e-12 {
                 continue;
             }
-            let u = d / len;
+            let u = d * (1.0 / len);
             let mut axial = l.stiffness * (len - l.rest_length);
             if let Some(v) = v {
                 axial += l.viscosity * u.dot(&(v[l.b] - v[l.a]));
@@ -757,7 +757,7 @@ impl System {
                 if len < 1e-12 {
                     continue;
                 }
-                let u = d / len;
+                let u = d * (1.0 / len);
                 for &(n, c) in &seg.coeffs {
                     force.add(n, -(u * (tension * c * w)));
                     if track_grad {
@@ -879,7 +879,7 @@ impl System {
                 if len < 1e-12 {
                     continue;
                 }
-                let u = d / len;
+                let u = d * (1.0 / len);
                 for &(n, c) in &self.segments[self.first_segment[fi] + k].coeffs {
                     force.add(n, -(u * (tension * c * w)));
                 }

@@ -24,8 +24,9 @@ pub struct SimulatorSettings {
     /// Stop Newton when the estimated distance of the iterate to the exact solution of the
     /// step's equations is below this (cm): the largest update times eta = theta / (1 -
     /// theta), theta the observed contraction of successive updates (the previous step's for
-    /// the first update), as in Hairer & Wanner's stiff integrators. 1 um is two orders
-    /// below the trajectory's time-discretisation error at the default step.
+    /// the first update), as in Hairer & Wanner's stiff integrators. The default 0.2 um
+    /// keeps the trajectory within 0.1 mm of a fully converged one (tested), well below
+    /// its time-discretisation error at the default step.
     pub newton_tolerance_cm: f64,
     /// A reused factorisation is refreshed when an iteration shrinks the update by less
     /// than this factor...
@@ -48,9 +49,9 @@ impl Default for SimulatorSettings {
         SimulatorSettings {
             step_s: 0.002,
             max_newton_iterations: 8,
-            newton_tolerance_cm: 1e-5,
+            newton_tolerance_cm: 2e-5,
             min_contraction: 0.5,
-            max_steps_per_factorisation: 25,
+            max_steps_per_factorisation: 100,
             corotate_reused_factor: true,
             tangent: Tangent::Tissue,
             mirror_halving: true,

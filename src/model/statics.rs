@@ -16,7 +16,7 @@
 //! the assembled tangent is checked against finite differences in the tests.
 
 use super::assembly::{MatrixValues, SpdSolver};
-use super::forces::{MatrixCoefficients, System};
+use super::forces::{MatrixCoefficients, System, Tangent};
 use super::mesh::{hyoid_node, jaw_node, tongue_node, PLANES, RAYS};
 use super::{Map, Model, ModelError, V3};
 use std::cell::RefCell;
@@ -249,7 +249,6 @@ pub fn static_equilibrium(
     let mut q = vec![0.0; nr];
     sys.dofs.restrict(&x, &mut q);
     let mut q_try = q.clone();
-    let mut force = vec![V3::zeros(); n];
     let mut maxwell = vec![0.0; body.fibres.len()];
     let mut lengths = vec![0.0; body.fibres.len()];
     let mut rhs = vec![0.0; nr];
@@ -276,7 +275,9 @@ pub fn static_equilibrium(
          rhs: &mut [f64],
          matrix: Option<(&mut MatrixValues, MatrixCoefficients)>| {
             sys.dofs.expand(q, x);
-            let diag = sys.evaluate(
+            // Equilibria are symmetric: one element of each mirror pair, straight into
+            // reduced coordinates (half the work of the full network projected).
+            sys.evaluate_reduced(
                 body,
                 x,
                 None,
@@ -284,11 +285,10 @@ pub fn static_equilibrium(
                 None,
                 &mut maxwell,
                 &mut lengths,
-                &mut force,
+                rhs,
                 matrix,
-            );
-            sys.dofs.project_forces(&force, rhs);
-            diag
+                Tangent::Full,
+            )
         };
     assemble(&q, &mut x, &mut rhs, Some((&mut matrix, coeffs)));
     let mut residual = norm(&rhs);
@@ -308,7 +308,7 @@ pub fn static_equilibrium(
     };
     let energy_at = |q: &[f64], x: &mut Vec<V3>| {
         sys.dofs.expand(q, x);
-        sys.energy(body, x, map)
+        sys.energy_symmetric(body, x, map)
     };
     // Rigid groups: the jaw (fitted on its own points, applied also to the tongue's inner
     // ring, which the bony links tie to the symphysis) and the hyoid.
