@@ -40,7 +40,7 @@ impl LinearisationWorkspace {
         let nr = 3 * sys.dofs.n_reduced();
         LinearisationWorkspace {
             matrix: MatrixValues::zeros(&sys.pattern),
-            solver: SpdSolver::new(&sys.pattern),
+            solver: sys.solver(Tangent::Full),
             maxwell: vec![0.0; nf],
             lengths: vec![0.0; nf],
             reduced: vec![0.0; nr],

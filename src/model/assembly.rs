@@ -14,6 +14,7 @@
 //! repeated (faer, sequential, hence deterministic).
 
 use std::collections::BTreeSet;
+use std::sync::Arc;
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
@@ -260,11 +261,29 @@ impl MatrixValues {
 /// analysis (AMD ordering, supernodes) is done once; [`SpdSolver::factorize`] redoes only the
 /// numeric part, and solves reuse caller-independent scratch owned by the solver.
 pub struct SpdSolver {
-    symbolic_matrix: SymbolicSparseColMat<usize>,
-    symbolic: SymbolicCholesky<usize>,
+    // Shared between clones: the symbolic analysis depends on the pattern only.
+    symbolic_matrix: Arc<SymbolicSparseColMat<usize>>,
+    symbolic: Arc<SymbolicCholesky<usize>>,
     l_values: Vec<f64>,
     scratch: MemBuffer,
     factorized: bool,
+}
+
+/// A clone shares the symbolic analysis (no new ordering or elimination tree) and owns fresh
+/// numeric storage and scratch, unfactorised.
+impl Clone for SpdSolver {
+    fn clone(&self) -> Self {
+        SpdSolver::from_symbolic(self.symbolic_matrix.clone(), self.symbolic.clone())
+    }
+}
+
+impl std::fmt::Debug for SpdSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SpdSolver")
+            .field("n", &self.symbolic_matrix.nrows())
+            .field("factor_nnz", &self.l_values.len())
+            .finish()
+    }
 }
 
 /// The matrix was not positive definite (a modelling or parameter error, not bad input).
@@ -287,6 +306,13 @@ impl SpdSolver {
             params,
         )
         .expect("symbolic Cholesky of a valid pattern");
+        Self::from_symbolic(Arc::new(symbolic_matrix), Arc::new(symbolic))
+    }
+
+    fn from_symbolic(
+        symbolic_matrix: Arc<SymbolicSparseColMat<usize>>,
+        symbolic: Arc<SymbolicCholesky<usize>>,
+    ) -> SpdSolver {
         let req = StackReq::any_of(&[
             symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
             symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
@@ -303,7 +329,7 @@ impl SpdSolver {
 
     /// Numeric factorisation of the matrix with the given values (lower triangle is read).
     pub fn factorize(&mut self, a: &MatrixValues) -> Result<(), NotPositiveDefinite> {
-        let mat = SparseColMatRef::new(self.symbolic_matrix.as_ref(), &a.values);
+        let mat = SparseColMatRef::new((*self.symbolic_matrix).as_ref(), &a.values);
         let stack = MemStack::new(&mut self.scratch);
         let r = self.symbolic.factorize_numeric_llt(
             &mut self.l_values,

@@ -10,7 +10,7 @@ use std::collections::BTreeSet;
 
 use nalgebra::Matrix3;
 
-use super::assembly::{BlockSlot, DofMap, MatrixValues, Pattern};
+use super::assembly::{BlockSlot, DofMap, MatrixValues, Pattern, SpdSolver};
 use super::contact::signed_distance;
 use super::mesh::{Body, Fibre, RAYS, RINGS, TONGUE_NODES, V2, V3};
 use super::params;
@@ -314,6 +314,9 @@ pub struct System {
     pub pattern: Pattern,
     /// Pattern of the tissue tangent (links, meshes, contact, condyle): see [`Tangent`].
     pub tissue_pattern: Pattern,
+    /// Solvers with the symbolic analysis of each pattern done once; clone them.
+    full_solver: SpdSolver,
+    tissue_solver: SpdSolver,
     full_slots: TissueSlots,
     tissue_slots: TissueSlots,
     segments: Vec<Segment>,
@@ -395,6 +398,8 @@ impl System {
             .collect();
         let pattern = Pattern::new(&dofs, &pairs);
         let tissue_pattern = Pattern::new(&dofs, &tissue_pairs);
+        let full_solver = SpdSolver::new(&pattern);
+        let tissue_solver = SpdSolver::new(&tissue_pattern);
         let full_slots = TissueSlots::new(body, &dofs, &pattern);
         let tissue_slots = TissueSlots::new(body, &dofs, &tissue_pattern);
         let slot = |a: usize, b: usize| {
@@ -453,6 +458,8 @@ impl System {
             dofs,
             pattern,
             tissue_pattern,
+            full_solver,
+            tissue_solver,
             full_slots,
             tissue_slots,
             segments,
@@ -494,6 +501,14 @@ impl System {
             matrix,
             Tangent::Full,
         )
+    }
+
+    /// A sparse Cholesky solver for the pattern of `tangent` (the symbolic analysis is shared).
+    pub fn solver(&self, tangent: Tangent) -> SpdSolver {
+        match tangent {
+            Tangent::Full => self.full_solver.clone(),
+            Tangent::Tissue => self.tissue_solver.clone(),
+        }
     }
 
     /// Elements visited by [`System::evaluate_reduced`] and by a full evaluation (links,

@@ -31,7 +31,9 @@ pub struct SimulatorSettings {
     /// A reused factorisation is refreshed when an iteration shrinks the update by less
     /// than this factor...
     pub min_contraction: f64,
-    /// ... or after this many steps in any case.
+    /// ... or after this many steps in any case (a safety net: the contraction and
+    /// residual tests above are what refresh it; the Newton stopping rule bounds the error
+    /// whatever the matrix).
     pub max_steps_per_factorisation: usize,
     /// Solve with a reused factorisation in the co-rotated frame of the bones (see
     /// [`super::rigid`]): without it a turning jaw forces a refactorisation every few steps.
@@ -51,7 +53,7 @@ impl Default for SimulatorSettings {
             max_newton_iterations: 8,
             newton_tolerance_cm: 2e-5,
             min_contraction: 0.5,
-            max_steps_per_factorisation: 100,
+            max_steps_per_factorisation: 500,
             corotate_reused_factor: true,
             tangent: Tangent::Tissue,
             mirror_halving: true,
@@ -201,7 +203,7 @@ impl Simulator {
             maxwell_new: vec![0.0; nf],
             length_new: vec![0.0; nf],
             matrix: MatrixValues::zeros(step_pattern),
-            solver: SpdSolver::new(step_pattern),
+            solver: sys.solver(settings.tangent),
             factor_valid: false,
             steps_since_factor: 0,
             rigid: RigidGroup::of_body(&sys.dofs),

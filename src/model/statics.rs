@@ -115,7 +115,7 @@ fn take_solver(system: &Arc<System>) -> SpdSolver {
     let cached = SOLVER_CACHE.with(|c| c.borrow_mut().take());
     match cached {
         Some((weak, solver)) if weak.upgrade().is_some_and(|s| Arc::ptr_eq(&s, system)) => solver,
-        _ => SpdSolver::new(&system.pattern),
+        _ => system.solver(Tangent::Full),
     }
 }
 

@@ -53,18 +53,20 @@ pub fn hex_volume_gradient(x: &[V3; 8], grad: &mut [V3; 8]) -> f64 {
         for t in dec {
             let (a, b, c, d) = (&x[t[0]], &x[t[1]], &x[t[2]], &x[t[3]]);
             let (ab, ac, ad) = (b - a, c - a, d - a);
-            v += ab.dot(&ac.cross(&ad)) / 6.0;
             // d/db of ab.(ac x ad) = ac x ad, and cyclically; d/da = -(sum of the others).
-            let gb = ac.cross(&ad) / 6.0;
-            let gc = ad.cross(&ab) / 6.0;
-            let gd = ab.cross(&ac) / 6.0;
-            grad[t[1]] += gb * 0.5;
-            grad[t[2]] += gc * 0.5;
-            grad[t[3]] += gd * 0.5;
-            grad[t[0]] -= (gb + gc + gd) * 0.5;
+            // 1/12 = 1/6 (tetrahedron) x 1/2 (mean of the two decompositions).
+            let cross_b = ac.cross(&ad);
+            v += ab.dot(&cross_b) / 12.0;
+            let gb = cross_b / 12.0;
+            let gc = ad.cross(&ab) / 12.0;
+            let gd = ab.cross(&ac) / 12.0;
+            grad[t[1]] += gb;
+            grad[t[2]] += gc;
+            grad[t[3]] += gd;
+            grad[t[0]] -= gb + gc + gd;
         }
     }
-    0.5 * v
+    v
 }
 
 fn skew(v: &V3) -> nalgebra::Matrix3<f64> {
