@@ -185,6 +185,9 @@ impl Simulator {
                     .sum()
             })
             .collect();
+        // The symmetric configuration the reduced coordinates stand for.
+        let mut x_sym = vec![V3::zeros(); nn];
+        sys.dofs.expand(&q0, &mut x_sym);
         Ok(Simulator {
             model: model.clone(),
             settings,
@@ -192,8 +195,8 @@ impl Simulator {
             q: [q0.clone(), q0.clone(), q0],
             maxwell: [vec![0.0; nf], vec![0.0; nf], vec![0.0; nf]],
             fibre_length: [fibre_length.clone(), fibre_length.clone(), fibre_length],
-            x: x0.to_vec(),
-            xh: [x0.to_vec(), x0.to_vec(), x0.to_vec()],
+            x: x_sym.clone(),
+            xh: [x_sym.clone(), x_sym.clone(), x_sym],
             vel: vec![V3::zeros(); nn],
             force: vec![V3::zeros(); nn],
             residual_full: vec![V3::zeros(); nn],
@@ -243,9 +246,7 @@ impl Simulator {
         for i in 0..nr {
             self.q_new[i] = 3.0 * self.q[0][i] - 3.0 * self.q[1][i] + self.q[2][i];
         }
-        for k in 0..3 {
-            sys.dofs.expand(&self.q[k], &mut self.xh[k]);
-        }
+        // `xh` holds the full positions of `q` already: both are shifted together at commit.
         let coeffs = MatrixCoefficients {
             mass: 2.0 / (h * h),
             damping: 11.0 / (6.0 * h),
