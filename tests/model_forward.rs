@@ -692,6 +692,38 @@ fn reduced_evaluation_matches_the_full_network_projected() {
         );
         assert!(df < REDUCED_EVALUATION_REL_TOL && dm < REDUCED_EVALUATION_REL_TOL);
         assert_eq!(d_full.contacts, d_half.contacts);
+        // Force-only evaluations take their own loop over gathered link records.
+        let mut reduced_only = vec![0.0; nr];
+        sys.evaluate_reduced(
+            body,
+            &x,
+            Some(&v),
+            &map,
+            None,
+            &mut mo,
+            &mut lo,
+            &mut reduced_only,
+            None,
+            tangent,
+        );
+        let mut full_only = vec![V3::zeros(); x.len()];
+        sys.evaluate_with(
+            body,
+            &x,
+            Some(&v),
+            &map,
+            None,
+            &mut mo,
+            &mut lo,
+            &mut full_only,
+            None,
+            tangent,
+        );
+        assert_eq!(
+            reduced_only, reduced,
+            "force-only vs with-matrix reduced forces"
+        );
+        assert_eq!(full_only, full, "force-only vs with-matrix full forces");
     }
     // The force of a unit activation alone vs the difference of two evaluations.
     for muscle in [0, 5, 9] {

@@ -141,6 +141,28 @@ pub enum Tangent {
 /// Where an evaluation accumulates node forces.
 trait ForceSink {
     fn add(&mut self, node: usize, f: V3);
+    /// `add` with the node's reduced coordinates looked up beforehand.
+    fn add_at(&mut self, node: usize, reduced: &ReducedTarget, f: V3);
+}
+
+/// Where a node's force lands in reduced coordinates: index of its x entry and z sign.
+#[derive(Debug, Clone, Copy)]
+struct ReducedTarget {
+    index: usize,
+    z_sign: f64,
+}
+
+/// A link as the force-only loop reads it: its data and both ends' reduced targets.
+#[derive(Debug, Clone, Copy)]
+struct LinkRecord {
+    a: usize,
+    b: usize,
+    ta: ReducedTarget,
+    tb: ReducedTarget,
+    rest_length: f64,
+    stiffness: f64,
+    viscosity: f64,
+    weight: f64,
 }
 
 /// Forces on every node of the full network.
@@ -149,6 +171,10 @@ struct FullForces<'a>(&'a mut [V3]);
 impl ForceSink for FullForces<'_> {
     #[inline]
     fn add(&mut self, node: usize, f: V3) {
+        self.0[node] += f;
+    }
+    #[inline]
+    fn add_at(&mut self, node: usize, _: &ReducedTarget, f: V3) {
         self.0[node] += f;
     }
 }
@@ -164,6 +190,13 @@ impl ForceSink for ReducedForces<'_> {
     fn add(&mut self, node: usize, f: V3) {
         let t = self.dofs.target[node];
         let r = 3 * t.reduced;
+        self.out[r] += f.x;
+        self.out[r + 1] += f.y;
+        self.out[r + 2] += t.z_sign * f.z;
+    }
+    #[inline]
+    fn add_at(&mut self, _: usize, t: &ReducedTarget, f: V3) {
+        let r = t.index;
         self.out[r] += f.x;
         self.out[r + 1] += f.y;
         self.out[r + 2] += t.z_sign * f.z;
@@ -186,6 +219,8 @@ struct EvalInputs<'a> {
 #[derive(Debug, Clone)]
 struct ElementSet {
     links: Vec<(usize, f64)>,
+    /// `links` with their data gathered (filled by [`ElementSet::with_records`]).
+    link_records: Vec<LinkRecord>,
     hexes: Vec<(usize, f64)>,
     fibres: Vec<(usize, f64)>,
     contact_nodes: Vec<(usize, f64)>,
@@ -193,10 +228,36 @@ struct ElementSet {
 }
 
 impl ElementSet {
+    fn with_records(mut self, body: &Body, dofs: &DofMap) -> ElementSet {
+        let target = |n: usize| ReducedTarget {
+            index: 3 * dofs.target[n].reduced,
+            z_sign: dofs.target[n].z_sign,
+        };
+        self.link_records = self
+            .links
+            .iter()
+            .map(|&(li, w)| {
+                let l = &body.links[li];
+                LinkRecord {
+                    a: l.a,
+                    b: l.b,
+                    ta: target(l.a),
+                    tb: target(l.b),
+                    rest_length: l.rest_length,
+                    stiffness: l.stiffness,
+                    viscosity: l.viscosity,
+                    weight: w,
+                }
+            })
+            .collect();
+        self
+    }
+
     fn all(body: &Body, contact_nodes: &[usize]) -> ElementSet {
         let ones = |n: usize| (0..n).map(|i| (i, 1.0)).collect();
         ElementSet {
             links: ones(body.links.len()),
+            link_records: Vec::new(),
             hexes: ones(body.hexes.len()),
             fibres: ones(body.fibres.len()),
             contact_nodes: contact_nodes.iter().map(|&n| (n, 1.0)).collect(),
@@ -298,6 +359,7 @@ impl ElementSet {
         }
         Some(ElementSet {
             links,
+            link_records: Vec::new(),
             hexes,
             fibres,
             contact_nodes,
@@ -452,8 +514,9 @@ impl System {
             first_segment.push(next);
             next += f.anchors.len() - 1;
         }
-        let all_elements = ElementSet::all(body, &contact_nodes);
-        let half_elements = ElementSet::half(body, &contact_nodes);
+        let all_elements = ElementSet::all(body, &contact_nodes).with_records(body, &dofs);
+        let half_elements =
+            ElementSet::half(body, &contact_nodes).map(|e| e.with_records(body, &dofs));
         System {
             dofs,
             pattern,
@@ -646,7 +709,25 @@ impl System {
             }
         }
         // Voigt links.
-        for &(li, w) in &elements.links {
+        if matrix.is_none() {
+            // Forces only (most Newton iterations): the same sums from the gathered records.
+            for l in &elements.link_records {
+                let d = x[l.b] - x[l.a];
+                let len = d.norm();
+                if len < 1e-12 {
+                    continue;
+                }
+                let u = d * (1.0 / len);
+                let mut axial = l.stiffness * (len - l.rest_length);
+                if let Some(v) = v {
+                    axial += l.viscosity * u.dot(&(v[l.b] - v[l.a]));
+                }
+                force.add_at(l.a, &l.ta, u * (axial * l.weight));
+                force.add_at(l.b, &l.tb, -(u * (axial * l.weight)));
+            }
+        }
+        let with_matrix = matrix.is_some();
+        for &(li, w) in elements.links.iter().filter(|_| with_matrix) {
             let l = &body.links[li];
             let d = x[l.b] - x[l.a];
             let len = d.norm();
