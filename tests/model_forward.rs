@@ -831,3 +831,116 @@ fn fast_step_solver_agrees_with_the_reference_solver() {
         "the fast solver should reuse its factorisations"
     );
 }
+
+#[test]
+fn condyle_corrected_reused_factor_solves_the_corrected_matrix() {
+    use vtinv::model::params::CONDYLE_STIFFNESS;
+    use vtinv::model::rigid::{CondyleCorrection, RigidGroup};
+    const REL_TOL: f64 = 1e-8;
+    let m = model();
+    let sys = &m.system;
+    let body = &m.body;
+    let nr = sys.pattern.n;
+    // A0 assembled at rest; the solve is wanted at a deformed state where the jaw has turned
+    // and the condyle slid along its curved path.
+    let x0 = body.rest.clone();
+    let x1 = deformed_state(&m);
+    let (mut q0, mut q1) = (vec![0.0; nr], vec![0.0; nr]);
+    sys.dofs.restrict(&x0, &mut q0);
+    sys.dofs.restrict(&x1, &mut q1);
+    let n = x0.len();
+    let (mut mw, mut ln) = (vec![0.0; body.fibres.len()], vec![0.0; body.fibres.len()]);
+    let mut f = vec![V3::zeros(); n];
+    let mut a = MatrixValues::zeros(&sys.pattern);
+    let h = 0.002;
+    sys.evaluate(
+        body,
+        &x0,
+        Some(&vec![V3::zeros(); n]),
+        &m.rest_map(),
+        None,
+        &mut mw,
+        &mut ln,
+        &mut f,
+        Some((
+            &mut a,
+            MatrixCoefficients {
+                mass: 2.0 / (h * h),
+                damping: 11.0 / (6.0 * h),
+                stiffness: 1.0,
+                exact_geometric: false,
+            },
+        )),
+    );
+    let mut solver = SpdSolver::new(&sys.pattern);
+    solver.factorize(&a).unwrap();
+    let mut correction = CondyleCorrection::new(body, &sys.dofs, 2.0);
+    correction.refresh(body, &q0, |z| solver.solve_in_place(z));
+    let groups = RigidGroup::of_body(&sys.dofs);
+    let theta: Vec<f64> = groups.iter().map(|g| g.rotation_from(&q0, &q1)).collect();
+    assert!(
+        theta[0].abs() > 1e-3,
+        "the jaw should have turned: {}",
+        theta[0]
+    );
+
+    // Fast: co-rotated reused factor, then the rank-2 correction.
+    let b: Vec<f64> = (0..nr).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
+    let mut y = b.clone();
+    for (g, t) in groups.iter().zip(&theta) {
+        g.rotate(&mut y, -t);
+    }
+    solver.solve_in_place(&mut y);
+    for (g, t) in groups.iter().zip(&theta) {
+        g.rotate(&mut y, *t);
+    }
+    let uncorrected = y.clone();
+    correction.correct(body, &q1, &groups, &theta, &mut y);
+
+    // Slow: the dense matrix T A0 T^T with the condyle block of A0 replaced by the one of
+    // the new configuration, k (g1 g1^T - R g0 g0^T R^T) added at the condyle's (x, y).
+    let mut t = nalgebra::DMatrix::<f64>::identity(nr, nr);
+    for (g, th) in groups.iter().zip(&theta) {
+        let (c, s) = (th.cos(), th.sin());
+        for &r in &g.members {
+            t[(3 * r, 3 * r)] = c;
+            t[(3 * r, 3 * r + 1)] = -s;
+            t[(3 * r + 1, 3 * r)] = s;
+            t[(3 * r + 1, 3 * r + 1)] = c;
+        }
+    }
+    let mut dense = &t * a.to_dense(&sys.pattern) * t.transpose();
+    let r = sys.dofs.target[body.condyles[0]].reduced;
+    let side = usize::from(sys.dofs.representative[r] == body.condyles[1]);
+    let normal = |q: &[f64]| {
+        let slope = body.condyle_path_y(side, q[3 * r]).1;
+        nalgebra::Vector2::new(-slope, 1.0)
+    };
+    let rot = nalgebra::Rotation2::new(theta[0]);
+    let (g1, g0) = (normal(&q1), rot * normal(&q0));
+    let d = (g1 * g1.transpose() - g0 * g0.transpose()) * (2.0 * CONDYLE_STIFFNESS);
+    for i in 0..2 {
+        for j in 0..2 {
+            dense[(3 * r + i, 3 * r + j)] += d[(i, j)];
+        }
+    }
+    assert!(
+        d.norm() > 1e3,
+        "the condyle block should have changed: {}",
+        d.norm()
+    );
+    let xd = dense
+        .lu()
+        .solve(&nalgebra::DVector::from_vec(b))
+        .expect("regular");
+    let err = (nalgebra::DVector::from_vec(y) - &xd).norm() / xd.norm();
+    let err_uncorrected = (nalgebra::DVector::from_vec(uncorrected) - &xd).norm() / xd.norm();
+    println!(
+        "condyle-corrected solve vs dense: {err:.2e}, uncorrected {err_uncorrected:.2e} \
+         (jaw turned {:.2e} rad)",
+        theta[0]
+    );
+    assert!(err < REL_TOL, "relative difference {err:e}");
+    // The correction matters (the test would not notice a no-op otherwise).
+    assert!(err_uncorrected > 1e3 * REL_TOL, "{err_uncorrected:e}");
+}

@@ -10,8 +10,14 @@
 
 use super::assembly::{MatrixValues, SpdSolver};
 use super::forces::{MatrixCoefficients, MaxwellStep, Tangent};
-use super::rigid::RigidGroup;
+use super::mesh::{HYOID_BASE, JAW_BASE};
+use super::rigid::{CondyleCorrection, RigidGroup};
 use super::{Map, Model, ModelError, V3};
+
+/// Blocks of the Newton error estimate: tongue, jaw, hyoid.
+const BLOCKS: usize = 3;
+/// A block's update below this fraction of the tolerance counts as converged.
+const NEGLIGIBLE_UPDATE: f64 = 1e-3;
 
 /// Settings of the time integrator.
 #[derive(Debug, Clone, Copy)]
@@ -24,7 +30,9 @@ pub struct SimulatorSettings {
     /// Stop Newton when the estimated distance of the iterate to the exact solution of the
     /// step's equations is below this (cm): the largest update times eta = theta / (1 -
     /// theta), theta the observed contraction of successive updates (the previous step's for
-    /// the first update), as in Hairer & Wanner's stiff integrators. The default 0.2 um
+    /// the first update), as in Hairer & Wanner's stiff integrators; estimated separately
+    /// for the tongue, the jaw and the hyoid (the bones' soft modes converge at their own
+    /// rate under a reused matrix). The default 0.2 um
     /// keeps the trajectory within 0.1 mm of a fully converged one (tested), well below
     /// its time-discretisation error at the default step.
     pub newton_tolerance_cm: f64,
@@ -38,6 +46,10 @@ pub struct SimulatorSettings {
     /// Solve with a reused factorisation in the co-rotated frame of the bones (see
     /// [`super::rigid`]): without it a turning jaw forces a refactorisation every few steps.
     pub corotate_reused_factor: bool,
+    /// Correct a reused factorisation's condyle-path block to the current configuration
+    /// (a rank-2 update, see [`CondyleCorrection`]): the path is fixed in space, so the
+    /// co-rotation turns it wrongly, and it is the stiffest term of the matrix.
+    pub correct_condyle_block: bool,
     /// The step matrix's tangent: [`Tangent::Tissue`] (default, cheaper factorisation) or
     /// [`Tangent::Full`] (the reference).
     pub tangent: Tangent,
@@ -55,6 +67,7 @@ impl Default for SimulatorSettings {
             min_contraction: 0.5,
             max_steps_per_factorisation: 500,
             corotate_reused_factor: true,
+            correct_condyle_block: true,
             tangent: Tangent::Tissue,
             mirror_halving: true,
         }
@@ -133,11 +146,14 @@ pub struct Simulator {
     factor_valid: bool,
     steps_since_factor: usize,
     rigid: [RigidGroup; 2],
+    condyle: CondyleCorrection,
     /// Reduced positions at which the current factorisation was assembled.
     q_factor: Vec<f64>,
     /// Last observed eta = theta / (1 - theta) of the Newton iteration (see
     /// [`SimulatorSettings::newton_tolerance_cm`]).
-    newton_rate: f64,
+    newton_rate: [f64; BLOCKS],
+    /// Block (0 tongue, 1 jaw, 2 hyoid) of each reduced coordinate.
+    dof_block: Vec<u8>,
     /// P^T M P: the mass of each reduced coordinate (a left node stands for two).
     reduced_mass: Vec<f64>,
 }
@@ -210,8 +226,25 @@ impl Simulator {
             factor_valid: false,
             steps_since_factor: 0,
             rigid: RigidGroup::of_body(&sys.dofs),
+            condyle: CondyleCorrection::new(
+                &model.body,
+                &sys.dofs,
+                model.body.condyles.len() as f64,
+            ),
             q_factor: vec![0.0; nr],
-            newton_rate: 1.0,
+            newton_rate: [1.0; BLOCKS],
+            dof_block: (0..nr)
+                .map(|i| {
+                    let n = sys.dofs.representative[i / 3];
+                    if n < JAW_BASE {
+                        0
+                    } else if n < HYOID_BASE {
+                        1
+                    } else {
+                        2
+                    }
+                })
+                .collect(),
             reduced_mass,
         })
     }
@@ -255,6 +288,7 @@ impl Simulator {
         };
         let mut report = StepReport::default();
         let mut previous_update = f64::INFINITY;
+        let mut previous_block_update = [f64::INFINITY; BLOCKS];
         let mut previous_residual = f64::INFINITY;
         let mut last_update_reused_factor = false;
         for iter in 0..self.settings.max_newton_iterations {
@@ -324,6 +358,7 @@ impl Simulator {
                 last_update_reused_factor = false;
                 report.newton_iterations = iter + 1;
                 previous_update = f64::INFINITY;
+                previous_block_update = [f64::INFINITY; BLOCKS];
                 continue;
             }
             previous_residual = residual;
@@ -343,6 +378,11 @@ impl Simulator {
                 self.steps_since_factor = 0;
                 report.factorisations += 1;
                 self.q_factor.copy_from_slice(&self.q_new);
+                if self.settings.correct_condyle_block {
+                    let solver = &mut self.solver;
+                    self.condyle
+                        .refresh(&body, &self.q_new, |z| solver.solve_in_place(z));
+                }
             }
             if !refactor && self.settings.corotate_reused_factor {
                 // A ~ T A0 T^T with T the bones' rotations since A0 was assembled, so
@@ -356,16 +396,26 @@ impl Simulator {
                 for (g, group) in self.rigid.iter().enumerate() {
                     group.rotate(&mut self.rhs, theta[g]);
                 }
+                if self.settings.correct_condyle_block {
+                    self.condyle
+                        .correct(&body, &self.q_new, &self.rigid, &theta, &mut self.rhs);
+                }
             } else {
                 self.solver.solve_in_place(&mut self.rhs);
+                if !refactor && self.settings.correct_condyle_block {
+                    self.condyle
+                        .correct(&body, &self.q_new, &self.rigid, &[0.0; 2], &mut self.rhs);
+                }
             }
             self.q_before.copy_from_slice(&self.q_new);
             last_update_reused_factor = !refactor;
-            let mut largest: f64 = 0.0;
+            let mut block_update = [0.0f64; BLOCKS];
             for i in 0..nr {
                 self.q_new[i] += self.rhs[i];
-                largest = largest.max(self.rhs[i].abs());
+                let b = self.dof_block[i] as usize;
+                block_update[b] = block_update[b].max(self.rhs[i].abs());
             }
+            let largest = block_update.iter().copied().fold(0.0, f64::max);
 
             report.newton_iterations = iter + 1;
             report.last_update_cm = largest;
@@ -378,24 +428,35 @@ impl Simulator {
                 });
             }
             let tol = self.settings.newton_tolerance_cm;
-            let eta = if previous_update.is_finite() {
-                let theta = largest / previous_update;
-                if theta < 1.0 {
-                    self.newton_rate = theta / (1.0 - theta);
-                    self.newton_rate
-                } else {
+            // The error estimate per block (tongue, jaw, hyoid): a stale matrix can leave
+            // a soft mode of a bone converging slowly behind updates dominated by the
+            // tongue's fast-converging ones, which a single contraction would hide.
+            let mut error: f64 = 0.0;
+            for b in 0..BLOCKS {
+                let update = block_update[b];
+                let eta = if previous_block_update[b].is_finite() {
+                    let theta = update / previous_block_update[b];
+                    if theta < 1.0 {
+                        self.newton_rate[b] = theta / (1.0 - theta);
+                        self.newton_rate[b]
+                    } else {
+                        f64::INFINITY
+                    }
+                } else if update > 10.0 * tol {
+                    // First update of the step (or after a refactorisation): never trusted
+                    // when large...
                     f64::INFINITY
-                }
-            } else {
-                // First update of the step (or after a refactorisation): the rate seen
-                // before, raised towards 1 for caution; never trusted for a large update.
-                if largest > 10.0 * tol {
-                    f64::INFINITY
                 } else {
-                    self.newton_rate.max(1e-3).powf(0.8)
+                    // ... otherwise the rate seen before, raised towards 1 for caution.
+                    self.newton_rate[b].max(1e-3).powf(0.8)
+                };
+                // Updates far below the tolerance are converged whatever their ratio.
+                if update > NEGLIGIBLE_UPDATE * tol {
+                    error = error.max(eta * update);
                 }
-            };
-            report.newton_error_cm = eta * largest;
+            }
+            previous_block_update = block_update;
+            report.newton_error_cm = error;
             if report.newton_error_cm <= tol {
                 report.converged = true;
                 break;
