@@ -30,6 +30,14 @@
 //! outcomes that are not input errors (e.g. a static solve that stopped at its iteration limit)
 //! are reported as status enums, not as `Err`.
 
+// Numerical code: `!(a > b)` is the NaN-rejecting comparison, on purpose, and index loops over
+// parallel arrays read closer to the formulas than iterator chains.
+#![allow(
+    clippy::neg_cmp_op_on_partial_ord,
+    clippy::nonminimal_bool,
+    clippy::needless_range_loop
+)]
+
 pub mod acoustics;
 pub mod analysis;
 pub mod codebook;

@@ -1,6 +1,14 @@
 //! The `vtinv` command line: a thin layer over the library. Every error is printed as
 //! `error: ...` on stderr with exit code 2 (clap's usage errors also exit with 2).
 
+// Numerical code: `!(a > b)` is the NaN-rejecting comparison, on purpose, and index loops over
+// parallel arrays read closer to the formulas than iterator chains.
+#![allow(
+    clippy::neg_cmp_op_on_partial_ord,
+    clippy::nonminimal_bool,
+    clippy::needless_range_loop
+)]
+
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};

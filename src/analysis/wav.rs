@@ -121,7 +121,7 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
     let n = (len.min(12)) as usize;
     read_exact_at(file, path, 0, &mut head[..n])?;
     if n < 12 || &head[0..4] != b"RIFF" || &head[8..12] != b"WAVE" {
-        if &head[..n.min(4)] == &b"RF64"[..n.min(4)] && n >= 4 {
+        if head[..n.min(4)] == b"RF64"[..n.min(4)] && n >= 4 {
             return Err(AnalysisError::Unsupported {
                 path: path.to_path_buf(),
                 detail: "RF64 (64-bit RIFF) files are not supported".into(),
@@ -130,7 +130,7 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
         let text = head[..n]
             .iter()
             .all(|b| b.is_ascii_graphic() || b.is_ascii_whitespace());
-        let reason = if n < 12 && &head[..n.min(4)] == &b"RIFF"[..n.min(4)] {
+        let reason = if n < 12 && head[..n.min(4)] == b"RIFF"[..n.min(4)] {
             format!("file is only {len} bytes, shorter than a RIFF header")
         } else if text {
             "it looks like a text file (no RIFF/WAVE header)".to_string()
