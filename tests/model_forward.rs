@@ -815,11 +815,18 @@ fn fast_step_solver_agrees_with_the_reference_solver() {
         ..Default::default()
     };
     let (fast_tight, _) = run(tighter);
-    let (e, e_tight) = (err(&fast), err(&fast_tight));
+    // Converged to round-off with the fast solver's reused, corrected factorisations.
+    let (fast_exact, _) = run(SimulatorSettings {
+        newton_tolerance_cm: 1e-9,
+        max_newton_iterations: 40,
+        ..Default::default()
+    });
+    let (e, e_tight, e_exact) = (err(&fast), err(&fast_tight), err(&fast_exact));
     println!(
-        "fast vs reference step solver: {e:.2e} cm (tolerance / 10: {e_tight:.2e} cm), \
-         factorisations {fast_f} vs {slow_f}"
+        "fast vs reference step solver: {e:.2e} cm (tolerance / 10: {e_tight:.2e} cm, \
+         1e-9 cm: {e_exact:.2e} cm), factorisations {fast_f} vs {slow_f}"
     );
+    assert!(e_exact < 1e-3 * FAST_STEP_SOLVER_TOL_CM, "{e_exact} cm");
     assert!(e < FAST_STEP_SOLVER_TOL_CM, "{e} cm");
     // The difference is the Newton tolerance's doing, not a different discretisation.
     assert!(
