@@ -5,8 +5,8 @@ use common::vtinv;
 
 use rayon::prelude::*;
 use vtinv::control::{
-    articulate, hold_activation, ControlPoint, ControllerSettings, HoldSettings, MuscleWorkspace,
-    TargetSequence,
+    articulate, hold_activation, ControlPoint, ControllerSettings, Hold, HoldSettings,
+    MuscleWorkspace, TargetSequence,
 };
 use vtinv::model::{
     static_equilibrium, Model, Simulator, SimulatorSettings, Speaker, StaticSettings,
@@ -73,8 +73,11 @@ fn controller_keeps_activations_bounded_and_antagonists_apart() {
     let mut both = 0;
     let mut variation = vec![0.0; names.len()];
     for w in frames.windows(2) {
-        for i in 0..names.len() {
-            variation[i] += (w[1].activations[i] - w[0].activations[i]).abs();
+        for (v, (a, b)) in variation
+            .iter_mut()
+            .zip(w[1].activations.iter().zip(&w[0].activations))
+        {
+            *v += (a - b).abs();
         }
     }
     let seconds = frames.last().unwrap().time_s;
@@ -162,6 +165,24 @@ fn run_to(
         .collect()
 }
 
+/// The hold of a single target of `point`, with the default settings or, when `own_only`,
+/// with the tongue's own muscles alone (jaw recruitment off).
+fn hold_of(
+    model: &Model,
+    ws: &MuscleWorkspace,
+    point: ControlPoint,
+    target: [f64; 2],
+    own_only: bool,
+) -> Hold {
+    let mut targets = vec![None; ws.points.len()];
+    targets[ws.points.iter().position(|&p| p == point).unwrap()] = Some(target);
+    let mut settings = HoldSettings::default();
+    if own_only {
+        settings.jaw_recruitment_cm = f64::INFINITY;
+    }
+    hold_activation(model, ws, &targets, &model.rest_map(), None, &settings).unwrap()
+}
+
 fn at(run: &[(f64, [f64; 2], Vec<f64>)], t: f64) -> [f64; 2] {
     run.iter()
         .find(|(time, _, _)| *time >= t - 1e-9)
@@ -179,54 +200,80 @@ fn reachable_targets_are_reached_within_a_millimetre_in_300_ms() {
         rest(ControlPoint::Jaw),
     );
     // Four dorsum directions, the tongue tip and the jaw, each at 60-90 % of the static reach
-    // of its muscles in that direction (the reach is checked below, not assumed).
+    // of its muscles in that direction (the reach is checked below, not assumed); and a 1 cm
+    // dorsum target beyond the tongue muscles' own reach that the free jaw's recruitment
+    // makes reachable (both checked below).
     let cases = [
         (
             "dorsum 8 mm forward",
             ControlPoint::TongueDorsum,
             polar(d, 0.8, 0.0),
+            false,
         ),
         (
             "dorsum 5 mm up-forward",
             ControlPoint::TongueDorsum,
             polar(d, 0.5, 30.0),
+            false,
         ),
         (
             "dorsum 6 mm down-back",
             ControlPoint::TongueDorsum,
             polar(d, 0.6, 240.0),
+            false,
         ),
         (
             "dorsum 6 mm down",
             ControlPoint::TongueDorsum,
             polar(d, 0.6, 270.0),
+            false,
         ),
         (
             "tip 4 mm down-forward",
             ControlPoint::TongueTip,
             polar(tip, 0.4, 300.0),
+            false,
         ),
-        ("jaw 10 mm down", ControlPoint::Jaw, polar(jaw, 1.0, 250.0)),
-        ("jaw 5 mm up", ControlPoint::Jaw, polar(jaw, 0.5, 80.0)),
+        (
+            "jaw 10 mm down",
+            ControlPoint::Jaw,
+            polar(jaw, 1.0, 250.0),
+            false,
+        ),
+        (
+            "jaw 5 mm up",
+            ControlPoint::Jaw,
+            polar(jaw, 0.5, 80.0),
+            false,
+        ),
+        (
+            "dorsum 1 cm forward-down",
+            ControlPoint::TongueDorsum,
+            polar(d, 1.0, 350.0),
+            true,
+        ),
     ];
     let mut failures = Vec::new();
-    for (label, point, target) in cases {
-        let mut targets = vec![None; ws.points.len()];
-        targets[ws.points.iter().position(|&p| p == point).unwrap()] = Some(target);
-        let hold = hold_activation(
-            &model,
-            &ws,
-            &targets,
-            &model.rest_map(),
-            None,
-            &HoldSettings::default(),
-        )
-        .unwrap();
+    for (label, point, target, recruits_jaw) in cases {
+        let hold = hold_of(&model, &ws, point, target, false);
         assert!(
             hold.residual_cm < STATICALLY_REACHABLE_CM,
             "{label}: not statically reachable ({:.2} mm short), the test premise is broken",
             10.0 * hold.residual_cm
         );
+        assert_eq!(
+            hold.jaw_recruited, recruits_jaw,
+            "{label}: jaw recruitment premise broken"
+        );
+        if recruits_jaw {
+            let own = hold_of(&model, &ws, point, target, true);
+            assert!(
+                own.residual_cm > STATICALLY_REACHABLE_CM,
+                "{label}: the tongue's own muscles reach it ({:.2} mm short), the test premise \
+                 is broken",
+                10.0 * own.residual_cm
+            );
+        }
         let run = run_to(&model, &speaker, &ws, point, target, 400.0);
         assert!(run.iter().all(|(_, p, a)| p.iter().all(|v| v.is_finite())
             && a.iter().all(|v| (0.0..=1.0).contains(v))));
@@ -243,8 +290,9 @@ fn reachable_targets_are_reached_within_a_millimetre_in_300_ms() {
         }
     }
     // Not asserted, measured for the record: directions where the controller is slower, the
-    // 1 cm targets of the issue (all beyond or at the edge of the dorsum muscles' static
-    // reach), and the fastest possible forward move (GGp and GGm fully active from rest).
+    // 1 cm targets of the issue in eight directions (all beyond the tongue muscles' own static
+    // reach; the static reach with the jaw recruited, and the error at 300 ms), and the
+    // fastest possible forward move (GGp and GGm fully active from rest).
     for (label, target) in [
         ("dorsum 6 mm back-down", polar(d, 0.6, 225.0)),
         ("dorsum 6 mm down-forward", polar(d, 0.6, 315.0)),
@@ -264,21 +312,8 @@ fn reachable_targets_are_reached_within_a_millimetre_in_300_ms() {
     }
     for deg in [0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0] {
         let target = polar(d, 1.0, deg);
-        let mut targets = vec![None; ws.points.len()];
-        targets[ws
-            .points
-            .iter()
-            .position(|&p| p == ControlPoint::TongueDorsum)
-            .unwrap()] = Some(target);
-        let hold = hold_activation(
-            &model,
-            &ws,
-            &targets,
-            &model.rest_map(),
-            None,
-            &HoldSettings::default(),
-        )
-        .unwrap();
+        let own = hold_of(&model, &ws, ControlPoint::TongueDorsum, target, true);
+        let hold = hold_of(&model, &ws, ControlPoint::TongueDorsum, target, false);
         let run = run_to(
             &model,
             &speaker,
@@ -288,9 +323,15 @@ fn reachable_targets_are_reached_within_a_millimetre_in_300_ms() {
             300.0,
         );
         println!(
-            "(not asserted) dorsum 1 cm at {deg:3} deg: static reach leaves {:.2} mm, \
-             {:.2} mm at 300 ms",
+            "(not asserted) dorsum 1 cm at {deg:3} deg: static reach leaves {:.2} mm with the \
+             tongue's own muscles, {:.2} mm with the hold ({}), {:.2} mm at 300 ms",
+            10.0 * own.residual_cm,
             10.0 * hold.residual_cm,
+            if hold.jaw_recruited {
+                "jaw recruited"
+            } else {
+                "tongue alone"
+            },
             10.0 * dist(at(&run, REACH_TIME_S), target)
         );
     }
@@ -324,15 +365,27 @@ fn unreachable_targets_end_at_the_nearest_reachable_point_without_oscillation() 
     let names = model.muscle_names();
     let idx = |n: &str| names.iter().position(|m| m == n).unwrap();
     let d = ControlPoint::TongueDorsum.position(&model, &model.body.rest);
-    // An independent estimate of the dorsum's static reachable set: static equilibria on a
-    // grid of the dorsum muscles' activations, antagonists (GGp vs HG and SG) never together.
+    // An independent estimate of the dorsum's static reachable set with the free jaw
+    // recruited: static equilibria on a grid of the dorsum muscles' activations, antagonists
+    // (GGp vs HG and SG) never together, each with the jaw at rest, opened (DIG) or closed
+    // (the closers, with or without LPi).
     let levels = [0.0, 0.25, 0.5, 0.75, 1.0];
+    let jaw_states: [&[(&str, f64)]; 6] = [
+        &[],
+        &[("DIG", 0.5)],
+        &[("DIG", 1.0)],
+        &[("TEa", 1.0), ("MP", 1.0)],
+        &[("TEa", 1.0), ("MP", 1.0), ("TEp", 1.0)],
+        &[("TEa", 1.0), ("MP", 1.0), ("LPi", 1.0)],
+    ];
     let mut grid = Vec::new();
-    for &a in &levels {
-        for &b in &levels {
-            grid.push(vec![("GGp", a), ("GGm", b)]);
-            for &c in &levels {
-                grid.push(vec![("HG", a), ("SG", b), ("GGm", c)]);
+    for jaw in jaw_states {
+        for &a in &levels {
+            for &b in &levels {
+                grid.push([&[("GGp", a), ("GGm", b)], jaw].concat());
+                for &c in &levels {
+                    grid.push([&[("HG", a), ("SG", b), ("GGm", c)], jaw].concat());
+                }
             }
         }
     }

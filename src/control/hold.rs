@@ -17,7 +17,7 @@
 //! The best static iterate is kept; its positions are the nearest reachable points the
 //! controller then aims at (for a reachable target, the target itself within the tolerance).
 
-use super::MuscleWorkspace;
+use super::{ControlPoint, MuscleWorkspace};
 use crate::model::{static_equilibrium, Map, Model, ModelError, StaticSettings, StaticStatus, V3};
 
 /// Settings of the hold solver.
@@ -31,6 +31,11 @@ pub struct HoldSettings {
     /// Weight of the effort term lambda |a|^2 (cm^2 per squared activation): among
     /// activations that reach the target equally well, the smallest are chosen.
     pub effort_weight: f64,
+    /// Jaw recruitment (cm): while the jaw is free, a tongue target that the tongue's own
+    /// muscles leave farther than this (root-sum-square over the targeted points) is solved
+    /// again with the jaw's muscles joining the synergy, and the nearer hold is kept. Half
+    /// a millimetre: the controller's 1 mm reach tolerance, halved.
+    pub jaw_recruitment_cm: f64,
 }
 
 impl Default for HoldSettings {
@@ -39,6 +44,7 @@ impl Default for HoldSettings {
             refinements: 6,
             tolerance_cm: 0.01,
             effort_weight: 1e-3,
+            jaw_recruitment_cm: 0.05,
         }
     }
 }
@@ -49,7 +55,9 @@ pub struct Hold {
     /// Activation per muscle of the model (muscles that serve no targeted point are 0).
     pub activations: Vec<f64>,
     /// Per control point of the workspace: the static position at the hold (the nearest
-    /// reachable point found), `None` for points without a target.
+    /// reachable point found), `None` for points without a target, except the free jaw
+    /// when its muscles joined a tongue point's synergy (its static place in the hold, which
+    /// the controller aims it at).
     pub reached: Vec<Option<[f64; 2]>>,
     /// Root-sum-square distance of the targeted points from their targets at the hold (cm).
     pub residual_cm: f64,
@@ -60,6 +68,9 @@ pub struct Hold {
     /// The antagonist-free set of muscles the hold was solved on (the hold is zero outside
     /// it).
     pub allowed: Vec<bool>,
+    /// Whether the free jaw's muscles joined the synergy of the tongue points (jaw
+    /// recruitment, see [`HoldSettings::jaw_recruitment_cm`]).
+    pub jaw_recruited: bool,
 }
 
 /// Coordinate-descent solution of min |A x - b|^2 + lambda |x|^2 with x in [0, 1] and x_j = 0
@@ -143,6 +154,12 @@ pub(crate) fn antagonist_free_subsets(candidates: &[bool], pairs: &[[usize; 2]])
 /// The hold activation for `targets` (one per workspace point, `None` = free), on top of the
 /// fixed activations of `base` (e.g. lip rounding; the muscles the controller drives are set
 /// from the solution). `warm` is a shape to start the static solves from.
+///
+/// The tongue points are first held by their own muscles. While the jaw is free, a target
+/// they leave farther than [`HoldSettings::jaw_recruitment_cm`] recruits the jaw: the hold is
+/// solved again with the jaw's muscles joining the tongue's synergy
+/// ([`MuscleWorkspace::synergy`]), and the nearer of the two holds is kept. A recruited hold
+/// reports the jaw's static place, which the controller then aims the jaw at.
 pub fn hold_activation(
     model: &Model,
     workspace: &MuscleWorkspace,
@@ -151,17 +168,48 @@ pub fn hold_activation(
     warm: Option<&[V3]>,
     settings: &HoldSettings,
 ) -> Result<Hold, ModelError> {
+    let own = solve_hold(model, workspace, targets, base, warm, settings, false)?;
+    let tongue_targeted = workspace
+        .points
+        .iter()
+        .zip(targets)
+        .any(|(&p, t)| p != ControlPoint::Jaw && t.is_some());
+    if own.residual_cm <= settings.jaw_recruitment_cm
+        || !tongue_targeted
+        || !workspace.jaw_is_free(targets)
+    {
+        return Ok(own);
+    }
+    let recruited = solve_hold(model, workspace, targets, base, warm, settings, true)?;
+    let solves = own.static_solves + recruited.static_solves;
+    let mut best = if recruited.residual_cm < own.residual_cm {
+        recruited
+    } else {
+        own
+    };
+    best.static_solves = solves;
+    Ok(best)
+}
+
+/// The hold on the synergy of the targeted points, with the free jaw's muscles joining the
+/// tongue points' when `recruit_jaw`.
+fn solve_hold(
+    model: &Model,
+    workspace: &MuscleWorkspace,
+    targets: &[Option<[f64; 2]>],
+    base: &Map,
+    warm: Option<&[V3]>,
+    settings: &HoldSettings,
+    recruit_jaw: bool,
+) -> Result<Hold, ModelError> {
     // A workspace of another model could list more muscles than the MAP has.
     let n = workspace.muscles.len().min(base.len());
     let mut candidates = vec![false; n];
     let mut rows_of: Vec<(usize, usize)> = Vec::new();
     for (c, t) in targets.iter().enumerate() {
         if t.is_some() && c < workspace.points.len() {
-            for (flag, v) in candidates
-                .iter_mut()
-                .zip(workspace.vectors.get(c).into_iter().flatten())
-            {
-                if *v != [0.0, 0.0] {
+            for (flag, v) in candidates.iter_mut().zip(workspace.synergy(c, recruit_jaw)) {
+                if v != [0.0, 0.0] {
                     *flag = true;
                 }
             }
@@ -170,6 +218,12 @@ pub fn hold_activation(
         }
     }
     let targeted = |c: usize| targets.get(c).copied().flatten();
+    // The free jaw whose muscles joined the tongue's synergy is reported at its place in the
+    // hold, which the controller then aims it at.
+    let carried_jaw = recruit_jaw && workspace.jaw_is_free(targets);
+    let reported = |c: usize| {
+        targeted(c).is_some() || (carried_jaw && workspace.points[c] == ControlPoint::Jaw)
+    };
     let rest: Vec<[f64; 2]> = workspace
         .points
         .iter()
@@ -183,6 +237,7 @@ pub fn hold_activation(
             static_solves: 0,
             shape: None,
             allowed: vec![false; n],
+            jaw_recruited: false,
         });
     }
     let subsets = antagonist_free_subsets(&candidates, &workspace.antagonists);
@@ -265,12 +320,13 @@ pub fn hold_activation(
             best = Some(Hold {
                 activations: candidate.clone(),
                 reached: (0..reached.len())
-                    .map(|c| targeted(c).map(|_| reached[c]))
+                    .map(|c| reported(c).then_some(reached[c]))
                     .collect(),
                 residual_cm: res,
                 static_solves: 0,
                 shape: Some(st.positions.clone()),
                 allowed: allowed.clone(),
+                jaw_recruited: carried_jaw,
             });
         }
         if worst < settings.tolerance_cm {
@@ -312,10 +368,13 @@ pub fn hold_activation(
             Hold {
                 residual_cm: residual(&linear).0,
                 activations: candidate,
-                reached: (0..workspace.points.len()).map(targeted).collect(),
+                reached: (0..workspace.points.len())
+                    .map(|c| targeted(c).or(reported(c).then_some(linear[c])))
+                    .collect(),
                 static_solves: 0,
                 shape: None,
                 allowed,
+                jaw_recruited: carried_jaw,
             }
         }
     };

@@ -18,6 +18,16 @@
 //!   hold as the point arrives (overdrive, then settle). The feedback acts through the
 //!   muscles of the hold (its synergy), each weighted by its share of the hold. Of an
 //!   antagonist pair only the one with the larger drive acts.
+//! * **Jaw recruitment.** Tongue height is jaw plus tongue: the jaw carries the tongue, and
+//!   the companion work on this model controls dorsum height jointly with the jaw. So when a
+//!   tongue point (dorsum or tip) has a target, the jaw has none (it is free) and the tongue's
+//!   own muscles cannot hold the target (they leave more than
+//!   [`HoldSettings::jaw_recruitment_cm`]), the jaw's openers and closers join the tongue
+//!   point's synergy: the hold is solved again with them (by their coupling to the tongue
+//!   point), the tongue's feedback acts through them too, and the jaw itself aims at its
+//!   place in the hold through its own feedback (which damps the light jaw). A target the
+//!   tongue reaches alone keeps the tongue's muscles only, and a jaw with its own target
+//!   keeps its muscles for itself (the phones of the speaker's table all set the jaw).
 
 mod hold;
 mod sequence;
@@ -135,16 +145,21 @@ impl Controller {
         let mut projection = vec![0.0; n];
         let mut driven = vec![false; n];
         for (c, target) in targets.iter().enumerate() {
-            let (Some(p), Some(vectors)) = (positions.get(c), workspace.vectors.get(c)) else {
+            // A targeted point aims at its hold's reached point (the target when reachable);
+            // the free jaw aims at its place in the hold when its muscles joined a tongue
+            // point's synergy (the hold then lists it as reached); other free points are left
+            // alone.
+            let Some(p) = positions.get(c) else {
                 continue;
             };
             let hold = self.hold.as_ref();
-            // A targeted point aims at its hold's reached point (the target when reachable);
-            // free points are left alone.
-            let Some(t) = target else { continue };
-            let aim = hold
+            let vectors = workspace.synergy(c, hold.is_some_and(|hd| hd.jaw_recruited));
+            let Some(aim) = hold
                 .and_then(|hd| hd.reached.get(c).copied().flatten())
-                .unwrap_or(*t);
+                .or(*target)
+            else {
+                continue;
+            };
             let (vx, vy) = match previous.as_ref().and_then(|q| q.get(c)) {
                 Some(q) => (p[0] - q[0], p[1] - q[1]),
                 None => (0.0, 0.0),

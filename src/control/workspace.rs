@@ -135,7 +135,9 @@ impl MuscleWorkspace {
             .iter()
             .map(|p| p.position(model, &model.body.rest))
             .collect();
-        let displaced: Vec<Result<(usize, Vec<[f64; 2]>), ModelError>> = used
+        // Per muscle used: its index and the displaced positions of the points.
+        type Displaced = Result<(usize, Vec<[f64; 2]>), ModelError>;
+        let displaced: Vec<Displaced> = used
             .par_iter()
             .map(|&i| {
                 let mut map = model.rest_map();
@@ -172,6 +174,39 @@ impl MuscleWorkspace {
             coupling,
             antagonists: model.body.antagonists.clone(),
         })
+    }
+
+    /// Whether the jaw is free under `targets` (one per workspace point): no jaw point has a
+    /// target (a workspace without the jaw point leaves the jaw free).
+    pub fn jaw_is_free(&self, targets: &[Option<[f64; 2]>]) -> bool {
+        !self
+            .points
+            .iter()
+            .zip(targets)
+            .any(|(&p, t)| p == ControlPoint::Jaw && t.is_some())
+    }
+
+    /// The synergy of point c: per muscle of the workspace, the displacement of c per unit
+    /// activation for the muscles that drive it, zero for the others. These are the muscles
+    /// that serve c ([`ControlPoint::muscles`]) and, for a tongue point when `with_jaw` (the
+    /// free jaw is recruited, see [`crate::control::HoldSettings::jaw_recruitment_cm`]), the
+    /// jaw's muscles too, by their coupling: the jaw carries the tongue.
+    pub fn synergy(&self, c: usize, with_jaw: bool) -> Vec<[f64; 2]> {
+        let mut out = self.vectors.get(c).cloned().unwrap_or_default();
+        let tongue = self.points.get(c).is_some_and(|&p| p != ControlPoint::Jaw);
+        if tongue && with_jaw {
+            let jaw = ControlPoint::Jaw.muscles();
+            for (i, v) in out.iter_mut().enumerate() {
+                if self
+                    .muscles
+                    .get(i)
+                    .is_some_and(|m| jaw.contains(&m.as_str()))
+                {
+                    *v = self.coupling_of(c, i);
+                }
+            }
+        }
+        out
     }
 
     /// Displacement of point c per unit activation of muscle i (the full coupling when
