@@ -278,12 +278,19 @@ fn reachable_targets_are_reached_within_a_millimetre_in_300_ms() {
         assert!(run.iter().all(|(_, p, a)| p.iter().all(|v| v.is_finite())
             && a.iter().all(|v| (0.0..=1.0).contains(v))));
         let e = |t: f64| dist(at(&run, t), target);
+        let after = run
+            .iter()
+            .filter(|(t, _, _)| *t >= REACH_TIME_S - 1e-9)
+            .map(|(_, p, _)| dist(*p, target))
+            .fold(0.0, f64::max);
         println!(
-            "{label:24}: error {:.2} mm -> {:.2} mm at 100 ms, {:.2} mm at 200 ms, {:.2} mm at 300 ms",
+            "{label:24}: error {:.2} mm -> {:.2} mm at 100 ms, {:.2} mm at 200 ms, {:.2} mm at 300 ms \
+             (at most {:.2} mm from 300 to 400 ms)",
             10.0 * e(0.0),
             10.0 * e(0.1),
             10.0 * e(0.2),
-            10.0 * e(REACH_TIME_S)
+            10.0 * e(REACH_TIME_S),
+            10.0 * after
         );
         if e(REACH_TIME_S) > REACHED_CM {
             failures.push(format!("{label}: {:.2} mm", 10.0 * e(REACH_TIME_S)));
@@ -402,7 +409,8 @@ fn unreachable_targets_end_at_the_nearest_reachable_point_without_oscillation() 
         .collect();
     // (label, target, asserted): straight back is measured but not asserted: there the
     // hold saturates SG, whose fast response swings the free jaw by several mm, and the
-    // dorsum still moves about 1 mm in the last 100 ms of a 1 s hold.
+    // dorsum keeps oscillating (about 1.6 mm in the last 100 ms of a 1 s hold with the
+    // tongue's own muscles; about 5 mm with the jaw recruited, SG and TEp saturated).
     for (label, target, asserted) in [
         ("dorsum 1 cm up", polar(d, 1.0, 90.0), true),
         ("dorsum 1.5 cm up-back", polar(d, 1.5, 135.0), true),
