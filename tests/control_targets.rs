@@ -194,67 +194,26 @@ fn at(run: &[(f64, [f64; 2], Vec<f64>)], t: f64) -> [f64; 2] {
 fn reachable_targets_are_reached_within_a_millimetre_in_300_ms() {
     let (model, speaker, ws) = setup();
     let rest = |p: ControlPoint| p.position(&model, &model.body.rest);
-    let (d, tip, jaw) = (
-        rest(ControlPoint::TongueDorsum),
-        rest(ControlPoint::TongueTip),
-        rest(ControlPoint::Jaw),
-    );
+    let d = rest(ControlPoint::TongueDorsum);
     // Four dorsum directions, the tongue tip and the jaw, each at 60-90 % of the static reach
     // of its muscles in that direction (the reach is checked below, not assumed); and a 1 cm
     // dorsum target beyond the tongue muscles' own reach that the free jaw's recruitment
     // makes reachable (both checked below).
+    use ControlPoint::{Jaw, TongueDorsum, TongueTip};
+    // (label, point, distance from rest (cm), direction (deg), recruits the jaw)
     let cases = [
-        (
-            "dorsum 8 mm forward",
-            ControlPoint::TongueDorsum,
-            polar(d, 0.8, 0.0),
-            false,
-        ),
-        (
-            "dorsum 5 mm up-forward",
-            ControlPoint::TongueDorsum,
-            polar(d, 0.5, 30.0),
-            false,
-        ),
-        (
-            "dorsum 6 mm down-back",
-            ControlPoint::TongueDorsum,
-            polar(d, 0.6, 240.0),
-            false,
-        ),
-        (
-            "dorsum 6 mm down",
-            ControlPoint::TongueDorsum,
-            polar(d, 0.6, 270.0),
-            false,
-        ),
-        (
-            "tip 4 mm down-forward",
-            ControlPoint::TongueTip,
-            polar(tip, 0.4, 300.0),
-            false,
-        ),
-        (
-            "jaw 10 mm down",
-            ControlPoint::Jaw,
-            polar(jaw, 1.0, 250.0),
-            false,
-        ),
-        (
-            "jaw 5 mm up",
-            ControlPoint::Jaw,
-            polar(jaw, 0.5, 80.0),
-            false,
-        ),
-        (
-            "dorsum 1 cm forward-down",
-            ControlPoint::TongueDorsum,
-            polar(d, 1.0, 350.0),
-            true,
-        ),
+        ("dorsum 8 mm forward", TongueDorsum, 0.8, 0.0, false),
+        ("dorsum 5 mm up-forward", TongueDorsum, 0.5, 30.0, false),
+        ("dorsum 6 mm down-back", TongueDorsum, 0.6, 240.0, false),
+        ("dorsum 6 mm down", TongueDorsum, 0.6, 270.0, false),
+        ("tip 4 mm down-forward", TongueTip, 0.4, 300.0, false),
+        ("jaw 10 mm down", Jaw, 1.0, 250.0, false),
+        ("jaw 5 mm up", Jaw, 0.5, 80.0, false),
+        ("dorsum 1 cm forward-down", TongueDorsum, 1.0, 350.0, true),
     ];
     let mut failures = Vec::new();
-    for (label, point, target, recruits_jaw) in cases {
+    for (label, point, r, deg, recruits_jaw) in cases {
+        let target = polar(rest(point), r, deg);
         let hold = hold_of(&model, &ws, point, target, false);
         assert!(
             hold.residual_cm < STATICALLY_REACHABLE_CM,
