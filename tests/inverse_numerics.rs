@@ -6,7 +6,9 @@ use vtinv::codebook::{ModelForward, N_FORMANTS};
 use vtinv::inverse::linearise::{
     formant_jacobian_by_resolve, Linearisation, LinearisationWorkspace,
 };
-use vtinv::inverse::qp::{objective, solve_step, solve_step_reference, QpStatus, StepProblem};
+use vtinv::inverse::qp::{
+    objective, solve_step, solve_step_reference, Anchor, QpStatus, StepProblem,
+};
 
 /// Jacobian columns agree with finite differences (same step) within this fraction of the
 /// column's largest entry plus an absolute floor (Hz per activation unit). What differs is
@@ -98,7 +100,8 @@ fn implicit_jacobian_matches_finite_differences_of_the_static_solve() {
 
 #[test]
 fn clarabel_step_matches_projected_gradient_reference() {
-    // A small problem with active bounds, the trust region and both regularisers.
+    // A small problem with active bounds, the trust region and both regularisers, without
+    // and with the shape anchor.
     let jac = [
         [300.0, -400.0, -100.0, 50.0],
         [-20.0, 350.0, 200.0, -30.0],
@@ -109,7 +112,24 @@ fn clarabel_step_matches_projected_gradient_reference() {
     let previous = [0.25, 0.05, 0.5, 0.9];
     let lower = [0.0; 4];
     let upper = [1.0, 0.0, 0.8, 1.0];
-    for radius in [0.05, 0.3] {
+    let anchor_jac = [
+        [4.0, -1.0, 3.0, 0.5, 2.0, 0.0, 1.0, -0.5],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [-2.0, 3.0, -1.0, 2.5, 0.5, 1.5, -3.0, 1.0],
+        [1.0, 1.0, 2.0, -2.0, 0.0, 4.0, 0.5, 0.5],
+    ];
+    let anchors = [
+        None,
+        Some(Anchor {
+            offset_mm: [1.5, -0.5, 2.0, 0.0, -1.0, 0.5, 0.3, -2.0],
+            jacobian: &anchor_jac,
+            weight: 1e-3,
+        }),
+    ];
+    for (radius, anchor) in [0.05, 0.3]
+        .into_iter()
+        .flat_map(|r| anchors.iter().map(move |a| (r, a.clone())))
+    {
         let p = StepProblem {
             current: &current,
             previous: Some(&previous),
@@ -122,6 +142,7 @@ fn clarabel_step_matches_projected_gradient_reference() {
             lambda_previous: 2e-3,
             lambda_effort: 1e-4,
             radius,
+            anchor,
         };
         let step = solve_step(&p).unwrap();
         assert_eq!(step.status, QpStatus::Solved);

@@ -21,7 +21,7 @@ use vtinv::inverse::{invert, InversionSettings, Problem, Source};
 use vtinv::model::Speaker;
 
 /// Mean tongue-point error (mm) of the static inversion at most (regression bound).
-const MAX_STATIC_POINT_ERROR_MM: f64 = 7.5;
+const MAX_STATIC_POINT_ERROR_MM: f64 = 5.5;
 /// Median relative F1 and F2 misfit against the measured tracks at most.
 const MAX_MEDIAN_F12_MISFIT: f64 = 0.03;
 

@@ -83,6 +83,10 @@ pub struct InversionSettings {
     pub lambda_previous: f64,
     /// Effort weight (pulls activations to 0).
     pub lambda_effort: f64,
+    /// Shape anchor of the refinement, per mm² of the mean squared displacement of T1-T4
+    /// from the initial path's codebook entry (0: none). The formants do not decide the
+    /// shape uniquely; this keeps the refined shape near the smooth path.
+    pub lambda_anchor_per_mm2: f64,
     /// Stop refining a frame when the formant objective is below this (dimensionless; 1e-4
     /// is a 1 % misfit on F1).
     pub objective_tolerance: f64,
@@ -111,13 +115,14 @@ pub const SCALE_COST_CAP: f64 = 0.01;
 impl Default for InversionSettings {
     fn default() -> Self {
         InversionSettings {
-            candidates: 24,
+            candidates: 200,
             formant_weights: [1.0, 1.0, 0.5, 0.25],
-            jump_weight_per_mm2: 2e-4,
+            jump_weight_per_mm2: 1e-2,
             gauss_newton_steps: 4,
             trust_radius: 0.15,
             lambda_previous: 2e-3,
             lambda_effort: 1e-5,
+            lambda_anchor_per_mm2: 3e-4,
             objective_tolerance: 2.5e-5,
             stall_ratio: 0.9,
             block_frames: 20,
@@ -145,6 +150,7 @@ impl InversionSettings {
             (self.jump_weight_per_mm2, "jump weight"),
             (self.lambda_previous, "continuity weight"),
             (self.lambda_effort, "effort weight"),
+            (self.lambda_anchor_per_mm2, "anchor weight"),
             (self.objective_tolerance, "objective tolerance"),
         ] {
             if !(v.is_finite() && v >= 0.0) {

@@ -7,7 +7,12 @@
 //!   sum_k w_k ((F_k + J_k d - M_k) / M_k)^2            formant misfit, relative, linearised
 //! + lambda_prev * |a + d - a_prev|^2                     continuity with the previous frame
 //! + lambda_effort * |a + d|^2                            small effort
+//! + lambda_anchor * |P + G d - P_anchor|^2 / 4           shape anchor (optional)
 //! ```
+//!
+//! The shape anchor keeps the tongue points `P` (T1-T4, mm; `G` their sensitivity to the
+//! activations) near an anchor shape: of the many activation changes that fit the formants
+//! equally well, the one that moves the tongue least is preferred.
 //!
 //! subject to `lo <= a + d <= hi` (the muscles' ranges; an antagonist locked out has
 //! `hi = 0`) and the trust region `|d_j| <= radius`. Both are boxes, written for clarabel as
@@ -40,6 +45,40 @@ pub struct StepProblem<'a> {
     pub lambda_previous: f64,
     pub lambda_effort: f64,
     pub radius: f64,
+    /// Shape anchor term (`None`: no anchor).
+    pub anchor: Option<Anchor<'a>>,
+}
+
+/// Coordinates of the anchored points: x and y of T1-T4 (mm).
+pub const ANCHOR_DIM: usize = 8;
+
+/// The shape anchor of a step: weight per mm² of the mean squared displacement of the four
+/// points from the anchor.
+#[derive(Debug, Clone)]
+pub struct Anchor<'a> {
+    /// Current points minus anchor points (mm).
+    pub offset_mm: [f64; ANCHOR_DIM],
+    /// dP/da_j (mm per activation unit), one row per free muscle.
+    pub jacobian: &'a [[f64; ANCHOR_DIM]],
+    pub weight: f64,
+}
+
+impl Anchor<'_> {
+    /// Anchor term for a point offset (mm).
+    pub fn value(&self, offset_mm: &[f64; ANCHOR_DIM]) -> f64 {
+        self.weight * offset_mm.iter().map(|v| v * v).sum::<f64>() / 4.0
+    }
+
+    /// Offset predicted linearly after the activation change `delta`.
+    pub fn predicted_offset(&self, delta: &[f64]) -> [f64; ANCHOR_DIM] {
+        let mut o = self.offset_mm;
+        for (row, &d) in self.jacobian.iter().zip(delta) {
+            for (v, g) in o.iter_mut().zip(row) {
+                *v += g * d;
+            }
+        }
+        o
+    }
 }
 
 /// How the QP ended (clarabel's status, folded).
@@ -60,8 +99,24 @@ pub struct QpStep {
     pub predicted: f64,
 }
 
-/// Value of the (nonlinear) objective for given model formants and activations.
+/// Value of the objective for given model formants and activations, the anchor term (if
+/// any) linearised from the activation change `a - current`.
 pub fn objective(p: &StepProblem<'_>, model_hz: &[f64; N_FORMANTS], a: &[f64]) -> f64 {
+    let offset = p.anchor.as_ref().map(|an| {
+        let delta: Vec<f64> = a.iter().zip(p.current).map(|(x, c)| x - c).collect();
+        an.predicted_offset(&delta)
+    });
+    objective_with_offset(p, model_hz, a, offset.as_ref())
+}
+
+/// Value of the (nonlinear) objective for given model formants, activations and anchor
+/// offset of the points (mm; ignored without an anchor).
+pub fn objective_with_offset(
+    p: &StepProblem<'_>,
+    model_hz: &[f64; N_FORMANTS],
+    a: &[f64],
+    anchor_offset_mm: Option<&[f64; ANCHOR_DIM]>,
+) -> f64 {
     let mut v = 0.0;
     for k in 0..N_FORMANTS {
         if let Some(m) = p.measured_hz[k] {
@@ -76,13 +131,20 @@ pub fn objective(p: &StepProblem<'_>, model_hz: &[f64; N_FORMANTS], a: &[f64]) -
                 .map(|(x, y)| (x - y).powi(2))
                 .sum::<f64>();
     }
+    if let (Some(an), Some(o)) = (&p.anchor, anchor_offset_mm) {
+        v += an.value(o);
+    }
     v + p.lambda_effort * a.iter().map(|x| x * x).sum::<f64>()
 }
 
 /// Solve the step QP.
 pub fn solve_step(p: &StepProblem<'_>) -> Result<QpStep, InverseError> {
     let n = p.current.len();
-    if p.jacobian.len() != n || p.lower.len() != n || p.upper.len() != n {
+    if p.jacobian.len() != n
+        || p.lower.len() != n
+        || p.upper.len() != n
+        || p.anchor.as_ref().is_some_and(|a| a.jacobian.len() != n)
+    {
         return Err(InverseError::Settings("QP dimensions disagree".into()));
     }
     // Dense normal equations: P = 2 (J~' W J~ + (lp + le) I), q = 2 (J~' W r + ...).
@@ -111,6 +173,18 @@ pub fn solve_step(p: &StepProblem<'_>) -> Result<QpStep, InverseError> {
             q[i] += 2.0 * lp * (p.current[i] - prev[i]);
         }
         q[i] += 2.0 * p.lambda_effort * p.current[i];
+    }
+    if let Some(an) = &p.anchor {
+        let w = an.weight / 4.0;
+        let dot = |a: &[f64; ANCHOR_DIM], b: &[f64; ANCHOR_DIM]| -> f64 {
+            a.iter().zip(b).map(|(x, y)| x * y).sum()
+        };
+        for (i, (gi, row)) in an.jacobian.iter().zip(pm.iter_mut()).enumerate() {
+            q[i] += 2.0 * w * dot(gi, &an.offset_mm);
+            for (gj, v) in an.jacobian.iter().zip(row.iter_mut()).skip(i) {
+                *v += 2.0 * w * dot(gi, gj);
+            }
+        }
     }
     // Upper triangle in CSC.
     let mut colptr = vec![0usize];

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use super::candidates::{formant_cost, usable};
 use super::linearise::{Linearisation, LinearisationWorkspace};
-use super::qp::{objective, solve_step, QpStatus, StepProblem};
+use super::qp::{objective_with_offset, solve_step, Anchor, QpStatus, StepProblem, ANCHOR_DIM};
 use super::{InverseError, InversionSettings, Problem, Progress};
 use crate::analysis::Track;
 use crate::codebook::{EntryData, N_FORMANTS};
@@ -105,6 +105,7 @@ fn refine_block(
     let mut carried: Option<Linearisation> = None;
     let free = &problem.free;
     let pick = |map: &[f64]| -> Vec<f64> { free.iter().map(|&i| map[i]).collect() };
+    let anchored = AnchoredPoints::new(problem);
     for &t in frames {
         let measured = track.frames[t].formants_hz;
         let entry = path[t].expect("blocks hold path frames");
@@ -144,6 +145,8 @@ fn refine_block(
             continue;
         };
         let prev_free = prev.map(|p| pick(&p.map));
+        let anchor_mm = anchored.of_entry(problem, entry);
+        let offset_of = |d: &EntryData| anchored.offset(d, &anchor_mm);
         let mut radius = settings.trust_radius;
         let mut steps = 0;
         let mut qp_worst = QpStatus::Solved;
@@ -180,6 +183,7 @@ fn refine_block(
                 &mut lower,
                 &mut upper,
             );
+            let anchor_jac = anchored.jacobian(l);
             let base = StepProblem {
                 current: &cur,
                 previous: prev_free.as_deref(),
@@ -192,8 +196,13 @@ fn refine_block(
                 lambda_previous: settings.lambda_previous,
                 lambda_effort: settings.lambda_effort,
                 radius,
+                anchor: (settings.lambda_anchor_per_mm2 > 0.0).then(|| Anchor {
+                    offset_mm: offset_of(&data),
+                    jacobian: &anchor_jac,
+                    weight: settings.lambda_anchor_per_mm2,
+                }),
             };
-            let obj = objective(&base, &data.formants, &cur);
+            let obj = objective_with_offset(&base, &data.formants, &cur, Some(&offset_of(&data)));
             let mut accepted = None;
             for _attempt in 0..2 {
                 let p = StepProblem {
@@ -212,7 +221,12 @@ fn refine_block(
                 let guess = l.predict_positions(&x, &step.delta);
                 let (d2, x2) = forward.evaluate_from(&trial, Some(&guess));
                 if let Some(x2) = x2.filter(|_| d2.flags.is_valid()) {
-                    let obj2 = objective(&p, &d2.formants, &pick(&trial));
+                    let obj2 = objective_with_offset(
+                        &p,
+                        &d2.formants,
+                        &pick(&trial),
+                        Some(&offset_of(&d2)),
+                    );
                     if obj2 < obj {
                         accepted = Some((trial, x2, d2, obj2));
                         break;
@@ -296,5 +310,63 @@ fn lock_antagonists(
         } else {
             upper[ci] = 0.0;
         }
+    }
+}
+
+/// The tongue points of the shape anchor: T1-T4 as codebook points and as model nodes.
+struct AnchoredPoints {
+    /// Codebook point indices of T1-T4.
+    points: [usize; 4],
+    /// Model node of each (the named tongue nodes).
+    nodes: [usize; 4],
+}
+
+impl AnchoredPoints {
+    fn new(problem: &Problem<'_>) -> Self {
+        let layout = problem.codebook.layout();
+        let named = &problem.forward.model.body.named_nodes;
+        let pairs = &super::output::MODEL_POINT_NAMES[..4];
+        AnchoredPoints {
+            points: [0, 1, 2, 3]
+                .map(|k| layout.point_index(pairs[k].0).expect("codebook has T1-T4")),
+            nodes: [0, 1, 2, 3].map(|k| named[pairs[k].1]),
+        }
+    }
+
+    /// T1-T4 of a codebook entry (mm, x and y interleaved).
+    fn of_entry(&self, problem: &Problem<'_>, entry: usize) -> [f64; ANCHOR_DIM] {
+        let e = problem.codebook.entry(entry);
+        let mut out = [0.0; ANCHOR_DIM];
+        for (k, &p) in self.points.iter().enumerate() {
+            let q = e.point(p);
+            out[2 * k] = q[0] as f64;
+            out[2 * k + 1] = q[1] as f64;
+        }
+        out
+    }
+
+    /// Points of an evaluated shape minus the anchor (mm).
+    fn offset(&self, d: &EntryData, anchor: &[f64; ANCHOR_DIM]) -> [f64; ANCHOR_DIM] {
+        let mut out = [0.0; ANCHOR_DIM];
+        for (k, &p) in self.points.iter().enumerate() {
+            out[2 * k] = d.points_mm[p][0] - anchor[2 * k];
+            out[2 * k + 1] = d.points_mm[p][1] - anchor[2 * k + 1];
+        }
+        out
+    }
+
+    /// dP/da of the points (mm per activation unit) from the shape sensitivity.
+    fn jacobian(&self, lin: &Linearisation) -> Vec<[f64; ANCHOR_DIM]> {
+        lin.d_positions
+            .iter()
+            .map(|dx| {
+                let mut row = [0.0; ANCHOR_DIM];
+                for (k, &n) in self.nodes.iter().enumerate() {
+                    row[2 * k] = 10.0 * dx[n].x;
+                    row[2 * k + 1] = 10.0 * dx[n].y;
+                }
+                row
+            })
+            .collect()
     }
 }
