@@ -4,8 +4,13 @@
 //!
 //! Prints, per sequence: the tongue-point error (T1-T4, mean Euclidean distance over the
 //! static frames) of the static inversion and of the dynamic re-simulation, the formant
-//! misfit against the measured tracks, and the tracker's own error against the true
-//! formants (context: the inversion can only follow what the tracker measured).
+//! misfit against the measured tracks and against the true formants of the synthesised tract,
+//! and the tracker's own error against the true formants (context: the inversion can only
+//! follow what the tracker measured; on frames it reads as a lost F2 it fits the true
+//! formants rather than the measured ones).
+//!
+//! The inversion's settings were tuned on other sequences (i-u-e, o-a and e-a-i with other
+//! targets and rates, not committed); these two are held out.
 //!
 //! Acceptance (issue 7) asks 1.6 mm and 2 %; the assertions below are regression bounds at
 //! the level this version reaches (see README "Results"), not the acceptance.
@@ -21,7 +26,7 @@ use vtinv::inverse::{invert, InversionSettings, Problem, Source};
 use vtinv::model::Speaker;
 
 /// Mean tongue-point error (mm) of the static inversion at most (regression bound).
-const MAX_STATIC_POINT_ERROR_MM: f64 = 5.5;
+const MAX_STATIC_POINT_ERROR_MM: f64 = 4.2;
 /// Median relative F1 and F2 misfit against the measured tracks at most.
 const MAX_MEDIAN_F12_MISFIT: f64 = 0.03;
 
@@ -75,9 +80,10 @@ fn inversion_of_model_generated_speech() {
     let settings = InversionSettings::default();
     println!(
         "| sequence | static frames | T1-T4 error static (mm) | T1-T4 error dynamic (mm) | \
-         F1-F4 misfit static (%) | F1-F4 misfit dynamic (%) | tracker error F1-F4 (%) |"
+         F1-F4 misfit static (%) | F1-F4 misfit dynamic (%) | F1-F4 misfit static vs true (%) \
+         | tracker error F1-F4 (%) |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for (label, text) in SEQUENCES {
         let seq = TargetSequence::from_toml(text, &speaker).unwrap();
         let gt = generate(&fw, &seq, &declining_f0(120.0), 16000).unwrap();
@@ -86,6 +92,7 @@ fn inversion_of_model_generated_speech() {
         let inv = invert(&problem, &track, &settings, &|_, _, _| {}).unwrap();
         let (mut e_static, mut e_dyn, mut n) = (0.0, 0.0, 0usize);
         let mut tracker = [0.0; 4];
+        let mut vs_true = [0.0; 4];
         let mut f12 = Vec::new();
         let mut frames = 0;
         for f in inv.frames.iter().filter(|f| f.source == Source::Static) {
@@ -113,6 +120,7 @@ fn inversion_of_model_generated_speech() {
                 .0;
             let model = f.formants_model_hz.unwrap();
             for q in 0..4 {
+                vs_true[q] += 100.0 * (model[q] - true_f[q]).abs() / true_f[q];
                 if let Some(m) = f.formants_measured_hz[q] {
                     tracker[q] += 100.0 * (m - true_f[q]).abs() / true_f[q];
                     if q < 2 {
@@ -130,11 +138,14 @@ fn inversion_of_model_generated_speech() {
         };
         let dyn_err = inv.summary.dynamic_mean_formant_error_pct.unwrap();
         println!(
-            "| {label} | {frames} | {:.2} | {:.2} | {} | {} | {} |",
+            "| {label} | {frames} | {:.2} | {:.2} | {} | {} | {} | {} |",
             e_static / n as f64,
             e_dyn / n as f64,
             fmt(&inv.summary.mean_formant_error_pct),
             fmt(&dyn_err),
+            vs_true
+                .map(|v| format!("{:.1}", v / frames as f64))
+                .join(" / "),
             tracker
                 .map(|v| format!("{:.1}", v / frames as f64))
                 .join(" / ")

@@ -7,11 +7,36 @@ use crate::analysis::Track;
 use crate::codebook::N_FORMANTS;
 
 /// The candidates of one frame: codebook entry indices, nearest first, with their acoustic
-/// cost. Empty for frames that are unvoiced or lack F1-F3.
+/// cost and the reading of the measured formants that cost is under. Empty for frames that
+/// are unvoiced or lack F1-F3.
 #[derive(Debug, Clone, Default)]
 pub struct FrameCandidates {
     pub entries: Vec<usize>,
     pub costs: Vec<f64>,
+    pub readings: Vec<Reading>,
+}
+
+/// How the measured formants of a frame are read. The tracker's typical gross error on
+/// rounded back vowels is a lost F2 (F2 close to F1): the F2 and F3 it measures are the
+/// tract's F3 and F4. (A spurious-F1 reading, F1 ignored, was tried as well: on
+/// arctic_a0007 it was chosen on many frames and the F1 misfit rose from 4 to 17 %.)
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Reading {
+    #[default]
+    AsMeasured,
+    LostF2,
+}
+
+impl Reading {
+    pub const ALL: [Reading; 2] = [Reading::AsMeasured, Reading::LostF2];
+
+    /// The measured formants under this reading (`None`: not measured).
+    pub fn apply(self, m: &[Option<f64>; N_FORMANTS]) -> [Option<f64>; N_FORMANTS] {
+        match self {
+            Reading::AsMeasured => *m,
+            Reading::LostF2 => [m[0], None, m[1], m[2]],
+        }
+    }
 }
 
 /// A frame is inverted when it is voiced and F1-F3 are measured.
@@ -39,42 +64,163 @@ pub fn formant_cost(
 }
 
 /// k nearest codebook entries of every usable frame (parallel over frames; results in frame
-/// order).
+/// order). A frame none of whose candidates explains it (cost above
+/// `InversionSettings::outlier_cost`) is an outlier: it also gets the nearest entries under
+/// the other [`Reading`]s (each at `relabel_penalty`), and the candidates of the nearest
+/// non-outlier frames before and after it, so that continuity can decide there; each
+/// candidate of an outlier frame is costed under its best reading.
 pub fn frame_candidates(
     problem: &Problem<'_>,
     track: &Track,
     settings: &InversionSettings,
 ) -> Vec<FrameCandidates> {
-    track
+    let mut cands = track
         .frames
         .par_iter()
         .map(|f| {
             if !usable(f) {
                 return FrameCandidates::default();
             }
-            let q = [
-                f.formants_hz[0].unwrap_or(0.0),
-                f.formants_hz[1].unwrap_or(0.0),
-                f.formants_hz[2].unwrap_or(0.0),
-            ];
-            let found = problem.index.knn(q, settings.candidates);
+            let m = |k: usize| f.formants_hz[k].unwrap_or(0.0);
             let mut out = FrameCandidates::default();
-            for (e, _) in found {
-                let entry = problem.codebook.entry(e);
-                let mut model = [0.0; N_FORMANTS];
-                for (m, v) in model.iter_mut().zip(entry.formants) {
-                    *m = *v as f64;
-                }
+            for (e, _) in problem.index.knn([m(0), m(1), m(2)], settings.candidates) {
                 out.entries.push(e);
-                out.costs.push(formant_cost(
-                    &model,
-                    &f.formants_hz,
-                    &settings.formant_weights,
-                ));
+                out.costs
+                    .push(entry_cost(problem, e, f, Reading::AsMeasured, settings));
+                out.readings.push(Reading::AsMeasured);
+            }
+            if is_outlier(&out, settings) {
+                // Queries under the lost-F2 reading, the unknown F2 on a small grid.
+                let k = settings.candidates.div_ceil(4);
+                let mut queries = Vec::new();
+                let (lo, hi) = (1.5 * m(0), 0.9 * m(1));
+                if hi > lo {
+                    for i in 0..4 {
+                        queries.push([m(0), lo + (hi - lo) * i as f64 / 3.0, m(1)]);
+                    }
+                }
+                for q in queries {
+                    for (e, _) in problem.index.knn(q, k) {
+                        if !out.entries.contains(&e) {
+                            out.entries.push(e);
+                            out.costs.push(f64::INFINITY);
+                            out.readings.push(Reading::AsMeasured);
+                        }
+                    }
+                }
+                for i in 0..out.entries.len() {
+                    let (c, r) = best_reading(problem, out.entries[i], f, settings);
+                    out.costs[i] = c;
+                    out.readings[i] = r;
+                }
             }
             out
         })
-        .collect()
+        .collect::<Vec<_>>();
+    borrow_for_outliers(problem, track, &mut cands, settings);
+    cands
+}
+
+/// Whether none of a frame's candidates explains it as measured.
+fn is_outlier(c: &FrameCandidates, settings: &InversionSettings) -> bool {
+    !c.entries.is_empty()
+        && c.costs
+            .iter()
+            .zip(&c.readings)
+            .all(|(&v, &r)| r != Reading::AsMeasured || v > settings.outlier_cost)
+}
+
+/// Outlier frames also take the candidates of the nearest non-outlier frames before and
+/// after them (under their best reading).
+fn borrow_for_outliers(
+    problem: &Problem<'_>,
+    track: &Track,
+    cands: &mut [FrameCandidates],
+    settings: &InversionSettings,
+) {
+    let good: Vec<bool> = cands
+        .iter()
+        .map(|c| !c.entries.is_empty() && !is_outlier(c, settings))
+        .collect();
+    let mut extra: Vec<(usize, FrameCandidates)> = Vec::new();
+    for t in (0..cands.len()).filter(|&t| is_outlier(&cands[t], settings)) {
+        let before = (0..t).rev().find(|&i| good[i]);
+        let after = (t + 1..cands.len()).find(|&i| good[i]);
+        let mut add = FrameCandidates::default();
+        for src in [before, after].into_iter().flatten() {
+            for &e in &cands[src].entries {
+                if cands[t].entries.contains(&e) || add.entries.contains(&e) {
+                    continue;
+                }
+                let (c, r) = best_reading(problem, e, &track.frames[t], settings);
+                add.entries.push(e);
+                add.costs.push(c);
+                add.readings.push(r);
+            }
+        }
+        extra.push((t, add));
+    }
+    for (t, add) in extra {
+        cands[t].entries.extend(add.entries);
+        cands[t].costs.extend(add.costs);
+        cands[t].readings.extend(add.readings);
+    }
+}
+
+fn entry_cost(
+    problem: &Problem<'_>,
+    e: usize,
+    frame: &crate::analysis::Frame,
+    reading: Reading,
+    settings: &InversionSettings,
+) -> f64 {
+    let entry = problem.codebook.entry(e);
+    let mut model = [0.0; N_FORMANTS];
+    for (m, v) in model.iter_mut().zip(entry.formants) {
+        *m = *v as f64;
+    }
+    let penalty = if reading == Reading::AsMeasured {
+        0.0
+    } else {
+        settings.relabel_penalty
+    };
+    formant_cost(
+        &model,
+        &reading.apply(&frame.formants_hz),
+        &settings.formant_weights,
+    ) + penalty
+}
+
+/// The cheapest reading of a frame's formants for an entry (ties: as measured).
+fn best_reading(
+    problem: &Problem<'_>,
+    e: usize,
+    frame: &crate::analysis::Frame,
+    settings: &InversionSettings,
+) -> (f64, Reading) {
+    Reading::ALL
+        .iter()
+        .map(|&r| (entry_cost(problem, e, frame, r, settings), r))
+        .fold((f64::INFINITY, Reading::AsMeasured), |a, b| {
+            if b.0 < a.0 {
+                b
+            } else {
+                a
+            }
+        })
+}
+
+/// The track as the path reads it: each frame's formants under the reading of its path
+/// entry (what the refinement fits).
+pub fn read_track(track: &Track, cands: &[FrameCandidates], path: &[Option<usize>]) -> Track {
+    let mut out = track.clone();
+    for (t, f) in out.frames.iter_mut().enumerate() {
+        let Some(e) = path[t] else { continue };
+        if let Some(i) = cands[t].entries.iter().position(|&x| x == e) {
+            f.formants_hz = cands[t].readings[i].apply(&f.formants_hz);
+        }
+    }
+    out
 }
 
 fn jump_cost(problem: &Problem<'_>, a: usize, b: usize, scale: f64) -> f64 {

@@ -75,6 +75,13 @@ pub struct InversionSettings {
     /// Price of the articulatory jump between consecutive frames in the initial path, per
     /// mm² of mean squared displacement of T1-T4 and MNI.
     pub jump_weight_per_mm2: f64,
+    /// Formant cost (weighted squared relative misfit) above which a candidate counts as
+    /// not explaining the frame; a frame none of whose candidates explains it is an
+    /// outlier (see [`candidates::frame_candidates`]).
+    pub outlier_cost: f64,
+    /// Cost added to a candidate costed under another reading of the measured formants
+    /// than as measured ([`candidates::Reading`]; outlier frames only).
+    pub relabel_penalty: f64,
     /// Gauss-Newton steps per frame at most.
     pub gauss_newton_steps: usize,
     /// Trust region of one step (activation units per muscle).
@@ -118,6 +125,8 @@ impl Default for InversionSettings {
             candidates: 200,
             formant_weights: [1.0, 1.0, 0.5, 0.25],
             jump_weight_per_mm2: 1e-2,
+            outlier_cost: 1e-2,
+            relabel_penalty: 5e-3,
             gauss_newton_steps: 4,
             trust_radius: 0.15,
             lambda_previous: 2e-3,
@@ -151,6 +160,8 @@ impl InversionSettings {
             (self.lambda_previous, "continuity weight"),
             (self.lambda_effort, "effort weight"),
             (self.lambda_anchor_per_mm2, "anchor weight"),
+            (self.outlier_cost, "outlier cost"),
+            (self.relabel_penalty, "relabel penalty"),
             (self.objective_tolerance, "objective tolerance"),
         ] {
             if !(v.is_finite() && v >= 0.0) {
@@ -277,7 +288,8 @@ pub fn invert(
     let scaled = scaled_track(track, scale);
     let cands = candidates::frame_candidates(problem, &scaled, settings);
     let path = candidates::best_path(problem, &scaled, &cands, settings);
-    let refined = refine::refine_path(problem, &scaled, &path, settings, progress)?;
+    let read = candidates::read_track(&scaled, &cands, &path);
+    let refined = refine::refine_path(problem, &read, &path, settings, progress)?;
     let mut inversion = output::assemble(problem, &scaled, &refined, settings);
     if settings.dynamic_iterations > 0 && inversion.summary.refined_frames > 0 {
         dynamic::resimulate(

@@ -4,7 +4,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rayon::prelude::*;
 
-use super::candidates::{formant_cost, usable};
+use super::candidates::formant_cost;
 use super::linearise::{Linearisation, LinearisationWorkspace};
 use super::qp::{objective_with_offset, solve_step, Anchor, QpStatus, StepProblem, ANCHOR_DIM};
 use super::{InverseError, InversionSettings, Problem, Progress};
@@ -29,12 +29,14 @@ pub struct RefinedFrame {
     pub qp_status: QpStatus,
 }
 
-/// Blocks of consecutive usable frames, at most `block_frames` long.
+/// Blocks of consecutive frames of the path (the usable ones), at most `block_frames` long.
+/// (The track may be the path's reading of the measured one, where a relabelled frame has a
+/// formant fewer: the path decides what is refined.)
 pub fn blocks(track: &Track, path: &[Option<usize>], block_frames: usize) -> Vec<Vec<usize>> {
     let mut out: Vec<Vec<usize>> = Vec::new();
     let mut cur: Vec<usize> = Vec::new();
-    for (t, f) in track.frames.iter().enumerate() {
-        if usable(f) && path[t].is_some() {
+    for t in 0..track.frames.len() {
+        if path[t].is_some() {
             cur.push(t);
             if cur.len() == block_frames {
                 out.push(std::mem::take(&mut cur));
@@ -111,6 +113,14 @@ fn refine_block(
         let entry = path[t].expect("blocks hold path frames");
         let cb_map = problem.codebook.entry(entry).map_f64();
         let prev = out.last();
+        let seed = {
+            let mut cbf = [0.0; N_FORMANTS];
+            let e = problem.codebook.entry(entry);
+            for (o, v) in cbf.iter_mut().zip(e.formants) {
+                *o = *v as f64;
+            }
+            formant_cost(&cbf, &measured, &settings.formant_weights)
+        };
         // Start: the previous refined frame (continuity, exact warm start) or, at a block
         // start, the path's codebook entry solved from rest (as the codebook was built).
         let mut state = match prev {
@@ -124,12 +134,6 @@ fn refine_block(
         // Re-seed from the path's entry when it fits the frame much better than carrying on.
         if let (Some(p), Some((_, x, d))) = (prev, state.as_ref()) {
             let carry = formant_cost(&d.formants, &measured, &settings.formant_weights);
-            let mut cbf = [0.0; N_FORMANTS];
-            let e = problem.codebook.entry(entry);
-            for (o, v) in cbf.iter_mut().zip(e.formants) {
-                *o = *v as f64;
-            }
-            let seed = formant_cost(&cbf, &measured, &settings.formant_weights);
             if seed < 0.25 * carry && carry > settings.objective_tolerance {
                 let (d2, x2) = forward.evaluate_from(&cb_map, Some(x));
                 if let Some(x2) = x2.filter(|_| d2.flags.is_valid()) {
