@@ -35,8 +35,8 @@ pub struct RefinedFrame {
 pub fn blocks(track: &Track, path: &[Option<usize>], block_frames: usize) -> Vec<Vec<usize>> {
     let mut out: Vec<Vec<usize>> = Vec::new();
     let mut cur: Vec<usize> = Vec::new();
-    for t in 0..track.frames.len() {
-        if path[t].is_some() {
+    for (t, p) in path.iter().enumerate().take(track.frames.len()) {
+        if p.is_some() {
             cur.push(t);
             if cur.len() == block_frames {
                 out.push(std::mem::take(&mut cur));
