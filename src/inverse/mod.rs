@@ -3,14 +3,21 @@
 //!
 //! # Pipeline
 //! 1. **Candidates** ([`candidates`]): every usable voiced frame (F1-F3 measured) queries the
-//!    codebook for its `k` nearest entries in the Bark formant space.
+//!    codebook for its `k` nearest entries in the Bark formant space. A frame none of whose
+//!    candidates explains it (an outlier, most often a tracker error) also gets entries that
+//!    explain it under a lost-F2 reading ([`candidates::Reading`]) and its neighbours'
+//!    candidates.
 //! 2. **Initial path** ([`candidates::best_path`]): dynamic programming over frames and
-//!    candidates; cost = relative formant misfit (F1-F4 weighted) + a price on the jump of
-//!    the articulatory points (T1-T4, MNI, mm) between consecutive frames.
+//!    candidates; cost = relative formant misfit (F1-F4 weighted, under the candidate's
+//!    reading) + a price on the jump of the articulatory points (T1-T4, MNI, mm) between
+//!    consecutive frames. The refinement fits each frame as its path entry reads it
+//!    ([`candidates::read_track`]).
 //! 3. **Refinement** ([`refine`]): along the path, each frame's activations are refined by
 //!    Gauss-Newton steps with the real model. The formant Jacobian comes from implicit
 //!    differentiation of the static equilibrium ([`linearise`]); each step is a bounded QP
-//!    (clarabel, [`qp`]) with continuity towards the previous frame and a small effort term;
+//!    (clarabel, [`qp`]) with continuity towards the previous frame, a small effort term and a
+//!    shape anchor (the tongue points stay near the path's entry where the formants do not
+//!    decide the shape);
 //!    the step is accepted only if the re-solved equilibrium lowers the objective. Voiced
 //!    runs are cut into blocks of fixed length that are refined in parallel (rayon); block
 //!    boundaries depend only on the frames, so the result does not depend on the thread
