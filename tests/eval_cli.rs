@@ -42,7 +42,7 @@ const TASKS: [(&str, [(f64, &str); 2]); 10] = [
 /// T1-T4 mean RMSE 2.2-3.9 mm on the tasks that start from a, e, i, u/a, 7.9-8.2 mm on the
 /// two that start from o (o-e, o-i: the static inversion puts the back rounded vowel's tongue
 /// too far forward); over the ten tasks mean r 0.39, RMSE 4.29 mm. Session 4 (shape anchor,
-/// lost-F2 reading of outlier frames): per task 1.3-4.9 mm; over the tasks mean r 0.52, RMSE
+/// lost-F2 reading of outlier frames): per task 1.3-4.9 mm; over the tasks mean r 0.51, RMSE
 /// 2.95 mm. The goal (r >= 0.9, RMSE <= 1.5 mm) is not met; these bounds only catch
 /// regressions (the per-task bound tightened from 10 to 7 mm in session 4).
 const MAX_TONGUE_MEAN_RMSE_MM: f64 = 7.0;

@@ -132,7 +132,7 @@ impl Default for InversionSettings {
             candidates: 200,
             formant_weights: [1.0, 1.0, 0.5, 0.25],
             jump_weight_per_mm2: 1e-2,
-            outlier_cost: 1e-2,
+            outlier_cost: 2e-2,
             relabel_penalty: 5e-3,
             gauss_newton_steps: 4,
             trust_radius: 0.15,
