@@ -3,14 +3,21 @@
 //!
 //! # Pipeline
 //! 1. **Candidates** ([`candidates`]): every usable voiced frame (F1-F3 measured) queries the
-//!    codebook for its `k` nearest entries in the Bark formant space.
+//!    codebook for its `k` nearest entries in the Bark formant space. A frame none of whose
+//!    candidates explains it (an outlier, most often a tracker error) also gets entries that
+//!    explain it under a lost-F2 reading ([`candidates::Reading`]) and its neighbours'
+//!    candidates.
 //! 2. **Initial path** ([`candidates::best_path`]): dynamic programming over frames and
-//!    candidates; cost = relative formant misfit (F1-F4 weighted) + a price on the jump of
-//!    the articulatory points (T1-T4, MNI, mm) between consecutive frames.
+//!    candidates; cost = relative formant misfit (F1-F4 weighted, under the candidate's
+//!    reading) + a price on the jump of the articulatory points (T1-T4, MNI, mm) between
+//!    consecutive frames. The refinement fits each frame as its path entry reads it
+//!    ([`candidates::read_track`]).
 //! 3. **Refinement** ([`refine`]): along the path, each frame's activations are refined by
 //!    Gauss-Newton steps with the real model. The formant Jacobian comes from implicit
 //!    differentiation of the static equilibrium ([`linearise`]); each step is a bounded QP
-//!    (clarabel, [`qp`]) with continuity towards the previous frame and a small effort term;
+//!    (clarabel, [`qp`]) with continuity towards the previous frame, a small effort term and a
+//!    shape anchor (the tongue points stay near the path's entry where the formants do not
+//!    decide the shape);
 //!    the step is accepted only if the re-solved equilibrium lowers the objective. Voiced
 //!    runs are cut into blocks of fixed length that are refined in parallel (rayon); block
 //!    boundaries depend only on the frames, so the result does not depend on the thread
@@ -75,6 +82,13 @@ pub struct InversionSettings {
     /// Price of the articulatory jump between consecutive frames in the initial path, per
     /// mm² of mean squared displacement of T1-T4 and MNI.
     pub jump_weight_per_mm2: f64,
+    /// Formant cost (weighted squared relative misfit) above which a candidate counts as
+    /// not explaining the frame; a frame none of whose candidates explains it is an
+    /// outlier (see [`candidates::frame_candidates`]).
+    pub outlier_cost: f64,
+    /// Cost added to a candidate costed under another reading of the measured formants
+    /// than as measured ([`candidates::Reading`]; outlier frames only).
+    pub relabel_penalty: f64,
     /// Gauss-Newton steps per frame at most.
     pub gauss_newton_steps: usize,
     /// Trust region of one step (activation units per muscle).
@@ -83,6 +97,10 @@ pub struct InversionSettings {
     pub lambda_previous: f64,
     /// Effort weight (pulls activations to 0).
     pub lambda_effort: f64,
+    /// Shape anchor of the refinement, per mm² of the mean squared displacement of T1-T4
+    /// from the initial path's codebook entry (0: none). The formants do not decide the
+    /// shape uniquely; this keeps the refined shape near the smooth path.
+    pub lambda_anchor_per_mm2: f64,
     /// Stop refining a frame when the formant objective is below this (dimensionless; 1e-4
     /// is a 1 % misfit on F1).
     pub objective_tolerance: f64,
@@ -111,13 +129,16 @@ pub const SCALE_COST_CAP: f64 = 0.01;
 impl Default for InversionSettings {
     fn default() -> Self {
         InversionSettings {
-            candidates: 24,
+            candidates: 200,
             formant_weights: [1.0, 1.0, 0.5, 0.25],
-            jump_weight_per_mm2: 2e-4,
+            jump_weight_per_mm2: 1e-2,
+            outlier_cost: 2e-2,
+            relabel_penalty: 5e-3,
             gauss_newton_steps: 4,
             trust_radius: 0.15,
             lambda_previous: 2e-3,
             lambda_effort: 1e-5,
+            lambda_anchor_per_mm2: 3e-4,
             objective_tolerance: 2.5e-5,
             stall_ratio: 0.9,
             block_frames: 20,
@@ -145,6 +166,9 @@ impl InversionSettings {
             (self.jump_weight_per_mm2, "jump weight"),
             (self.lambda_previous, "continuity weight"),
             (self.lambda_effort, "effort weight"),
+            (self.lambda_anchor_per_mm2, "anchor weight"),
+            (self.outlier_cost, "outlier cost"),
+            (self.relabel_penalty, "relabel penalty"),
             (self.objective_tolerance, "objective tolerance"),
         ] {
             if !(v.is_finite() && v >= 0.0) {
@@ -271,7 +295,8 @@ pub fn invert(
     let scaled = scaled_track(track, scale);
     let cands = candidates::frame_candidates(problem, &scaled, settings);
     let path = candidates::best_path(problem, &scaled, &cands, settings);
-    let refined = refine::refine_path(problem, &scaled, &path, settings, progress)?;
+    let read = candidates::read_track(&scaled, &cands, &path);
+    let refined = refine::refine_path(problem, &read, &path, settings, progress)?;
     let mut inversion = output::assemble(problem, &scaled, &refined, settings);
     if settings.dynamic_iterations > 0 && inversion.summary.refined_frames > 0 {
         dynamic::resimulate(

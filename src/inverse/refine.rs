@@ -4,9 +4,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rayon::prelude::*;
 
-use super::candidates::{formant_cost, usable};
+use super::candidates::formant_cost;
 use super::linearise::{Linearisation, LinearisationWorkspace};
-use super::qp::{objective, solve_step, QpStatus, StepProblem};
+use super::qp::{objective_with_offset, solve_step, Anchor, QpStatus, StepProblem, ANCHOR_DIM};
 use super::{InverseError, InversionSettings, Problem, Progress};
 use crate::analysis::Track;
 use crate::codebook::{EntryData, N_FORMANTS};
@@ -29,12 +29,14 @@ pub struct RefinedFrame {
     pub qp_status: QpStatus,
 }
 
-/// Blocks of consecutive usable frames, at most `block_frames` long.
+/// Blocks of consecutive frames of the path (the usable ones), at most `block_frames` long.
+/// (The track may be the path's reading of the measured one, where a relabelled frame has a
+/// formant fewer: the path decides what is refined.)
 pub fn blocks(track: &Track, path: &[Option<usize>], block_frames: usize) -> Vec<Vec<usize>> {
     let mut out: Vec<Vec<usize>> = Vec::new();
     let mut cur: Vec<usize> = Vec::new();
-    for (t, f) in track.frames.iter().enumerate() {
-        if usable(f) && path[t].is_some() {
+    for (t, p) in path.iter().enumerate().take(track.frames.len()) {
+        if p.is_some() {
             cur.push(t);
             if cur.len() == block_frames {
                 out.push(std::mem::take(&mut cur));
@@ -105,11 +107,20 @@ fn refine_block(
     let mut carried: Option<Linearisation> = None;
     let free = &problem.free;
     let pick = |map: &[f64]| -> Vec<f64> { free.iter().map(|&i| map[i]).collect() };
+    let anchored = AnchoredPoints::new(problem);
     for &t in frames {
         let measured = track.frames[t].formants_hz;
         let entry = path[t].expect("blocks hold path frames");
         let cb_map = problem.codebook.entry(entry).map_f64();
         let prev = out.last();
+        let seed = {
+            let mut cbf = [0.0; N_FORMANTS];
+            let e = problem.codebook.entry(entry);
+            for (o, v) in cbf.iter_mut().zip(e.formants) {
+                *o = *v as f64;
+            }
+            formant_cost(&cbf, &measured, &settings.formant_weights)
+        };
         // Start: the previous refined frame (continuity, exact warm start) or, at a block
         // start, the path's codebook entry solved from rest (as the codebook was built).
         let mut state = match prev {
@@ -123,12 +134,6 @@ fn refine_block(
         // Re-seed from the path's entry when it fits the frame much better than carrying on.
         if let (Some(p), Some((_, x, d))) = (prev, state.as_ref()) {
             let carry = formant_cost(&d.formants, &measured, &settings.formant_weights);
-            let mut cbf = [0.0; N_FORMANTS];
-            let e = problem.codebook.entry(entry);
-            for (o, v) in cbf.iter_mut().zip(e.formants) {
-                *o = *v as f64;
-            }
-            let seed = formant_cost(&cbf, &measured, &settings.formant_weights);
             if seed < 0.25 * carry && carry > settings.objective_tolerance {
                 let (d2, x2) = forward.evaluate_from(&cb_map, Some(x));
                 if let Some(x2) = x2.filter(|_| d2.flags.is_valid()) {
@@ -144,6 +149,8 @@ fn refine_block(
             continue;
         };
         let prev_free = prev.map(|p| pick(&p.map));
+        let anchor_mm = anchored.of_entry(problem, entry);
+        let offset_of = |d: &EntryData| anchored.offset(d, &anchor_mm);
         let mut radius = settings.trust_radius;
         let mut steps = 0;
         let mut qp_worst = QpStatus::Solved;
@@ -180,6 +187,7 @@ fn refine_block(
                 &mut lower,
                 &mut upper,
             );
+            let anchor_jac = anchored.jacobian(l);
             let base = StepProblem {
                 current: &cur,
                 previous: prev_free.as_deref(),
@@ -192,8 +200,13 @@ fn refine_block(
                 lambda_previous: settings.lambda_previous,
                 lambda_effort: settings.lambda_effort,
                 radius,
+                anchor: (settings.lambda_anchor_per_mm2 > 0.0).then(|| Anchor {
+                    offset_mm: offset_of(&data),
+                    jacobian: &anchor_jac,
+                    weight: settings.lambda_anchor_per_mm2,
+                }),
             };
-            let obj = objective(&base, &data.formants, &cur);
+            let obj = objective_with_offset(&base, &data.formants, &cur, Some(&offset_of(&data)));
             let mut accepted = None;
             for _attempt in 0..2 {
                 let p = StepProblem {
@@ -212,7 +225,12 @@ fn refine_block(
                 let guess = l.predict_positions(&x, &step.delta);
                 let (d2, x2) = forward.evaluate_from(&trial, Some(&guess));
                 if let Some(x2) = x2.filter(|_| d2.flags.is_valid()) {
-                    let obj2 = objective(&p, &d2.formants, &pick(&trial));
+                    let obj2 = objective_with_offset(
+                        &p,
+                        &d2.formants,
+                        &pick(&trial),
+                        Some(&offset_of(&d2)),
+                    );
                     if obj2 < obj {
                         accepted = Some((trial, x2, d2, obj2));
                         break;
@@ -296,5 +314,63 @@ fn lock_antagonists(
         } else {
             upper[ci] = 0.0;
         }
+    }
+}
+
+/// The tongue points of the shape anchor: T1-T4 as codebook points and as model nodes.
+struct AnchoredPoints {
+    /// Codebook point indices of T1-T4.
+    points: [usize; 4],
+    /// Model node of each (the named tongue nodes).
+    nodes: [usize; 4],
+}
+
+impl AnchoredPoints {
+    fn new(problem: &Problem<'_>) -> Self {
+        let layout = problem.codebook.layout();
+        let named = &problem.forward.model.body.named_nodes;
+        let pairs = &super::output::MODEL_POINT_NAMES[..4];
+        AnchoredPoints {
+            points: [0, 1, 2, 3]
+                .map(|k| layout.point_index(pairs[k].0).expect("codebook has T1-T4")),
+            nodes: [0, 1, 2, 3].map(|k| named[pairs[k].1]),
+        }
+    }
+
+    /// T1-T4 of a codebook entry (mm, x and y interleaved).
+    fn of_entry(&self, problem: &Problem<'_>, entry: usize) -> [f64; ANCHOR_DIM] {
+        let e = problem.codebook.entry(entry);
+        let mut out = [0.0; ANCHOR_DIM];
+        for (k, &p) in self.points.iter().enumerate() {
+            let q = e.point(p);
+            out[2 * k] = q[0] as f64;
+            out[2 * k + 1] = q[1] as f64;
+        }
+        out
+    }
+
+    /// Points of an evaluated shape minus the anchor (mm).
+    fn offset(&self, d: &EntryData, anchor: &[f64; ANCHOR_DIM]) -> [f64; ANCHOR_DIM] {
+        let mut out = [0.0; ANCHOR_DIM];
+        for (k, &p) in self.points.iter().enumerate() {
+            out[2 * k] = d.points_mm[p][0] - anchor[2 * k];
+            out[2 * k + 1] = d.points_mm[p][1] - anchor[2 * k + 1];
+        }
+        out
+    }
+
+    /// dP/da of the points (mm per activation unit) from the shape sensitivity.
+    fn jacobian(&self, lin: &Linearisation) -> Vec<[f64; ANCHOR_DIM]> {
+        lin.d_positions
+            .iter()
+            .map(|dx| {
+                let mut row = [0.0; ANCHOR_DIM];
+                for (k, &n) in self.nodes.iter().enumerate() {
+                    row[2 * k] = 10.0 * dx[n].x;
+                    row[2 * k + 1] = 10.0 * dx[n].y;
+                }
+                row
+            })
+            .collect()
     }
 }
