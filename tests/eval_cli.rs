@@ -147,7 +147,9 @@ fn run_ok(args: &[&str]) -> (String, String) {
 }
 
 /// Per-pellet figures of a report: (pellet, rmse_x, rmse_y, r_x, r_y, frames).
-fn pellets(report: &serde_json::Value) -> Vec<(String, f64, f64, Option<f64>, Option<f64>, u64)> {
+type PelletRow = (String, f64, f64, Option<f64>, Option<f64>, u64);
+
+fn pellets(report: &serde_json::Value) -> Vec<PelletRow> {
     report["scores"]["pellets"]
         .as_array()
         .unwrap()

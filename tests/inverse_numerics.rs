@@ -2,6 +2,9 @@
 //! differentiation Jacobian against finite differences of the full static solve, and the
 //! clarabel QP step against projected gradient descent.
 
+// Index loops over parallel arrays read closer to the formulas.
+#![allow(clippy::needless_range_loop)]
+
 use vtinv::codebook::{ModelForward, N_FORMANTS};
 use vtinv::inverse::linearise::{
     formant_jacobian_by_resolve, Linearisation, LinearisationWorkspace,

@@ -17,7 +17,6 @@
 
 mod common;
 
-use vtinv::acoustics::area_function_of;
 use vtinv::analysis::{analyse_samples, AnalysisSettings};
 use vtinv::codebook::{read, ModelForward};
 use vtinv::control::TargetSequence;
@@ -105,19 +104,7 @@ fn inversion_of_model_generated_speech() {
                 e_dyn += dist(truth[p], dynamic[p]);
                 n += 1;
             }
-            let k = gt
-                .frames
-                .partition_point(|g| g.time_s < f.time_s)
-                .min(gt.frames.len() - 1);
-            let g = &gt.frames[k];
-            let shape = fw
-                .grid()
-                .area_function(&fw.model, &g.positions, &g.activations)
-                .unwrap();
-            let true_f = fw
-                .formants_of(&area_function_of(&shape).unwrap())
-                .unwrap()
-                .0;
+            let true_f = gt.formants_at(&fw, f.time_s).unwrap();
             let model = f.formants_model_hz.unwrap();
             for q in 0..4 {
                 vs_true[q] += 100.0 * (model[q] - true_f[q]).abs() / true_f[q];

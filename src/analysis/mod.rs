@@ -28,6 +28,7 @@
 //!   `f0_hz = None`; they still carry formants when the LPC finds any (digital silence gives
 //!   none).
 
+pub mod ceiling;
 pub mod engine;
 pub mod formant;
 pub mod lpc;
@@ -41,6 +42,7 @@ pub mod wav;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+pub use ceiling::{analyse_with_chosen_ceiling, CeilingChoice, CeilingSearch};
 pub use formant::{FormantSettings, TrackerSettings, TRACKS};
 pub use pitch::PitchSettings;
 pub use wav::{probe_wav, AudioInfo, ChannelSelect, SampleKind, WavSource};

@@ -63,9 +63,9 @@ pub struct EvalArgs {
     /// Worker threads (default: all cores). The result does not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Maximum formant of the analysis (Hz): 5000 for a man, about 5500 for a woman.
-    #[arg(long, default_value_t = 5000.0, allow_negative_numbers = true)]
-    pub max_formant: f64,
+    /// Maximum formant of the analysis (Hz), or `auto` (chosen per recording, as `invert`).
+    #[arg(long, default_value = "5000", allow_negative_numbers = true)]
+    pub max_formant: String,
     /// Nothing on stdout but the summary.
     #[arg(long)]
     pub quiet: bool,
@@ -77,6 +77,8 @@ struct Shared {
     /// Loaded only when an inversion is run.
     codebook: Option<Codebook>,
     palate: (Vec<Point>, Vec<Point>),
+    /// `--max-formant` (`None`: chosen per recording).
+    max_formant: Option<f64>,
 }
 
 struct Anatomy {
@@ -102,12 +104,7 @@ pub fn run(args: EvalArgs) -> Result<(), Error> {
             "--threads must be at least 1".into(),
         ));
     }
-    if !(args.max_formant.is_finite() && args.max_formant > 0.0) {
-        return Err(Error::InvalidArgument(format!(
-            "--max-formant {}: must be a positive frequency in Hz",
-            args.max_formant
-        )));
-    }
+    super::parse_max_formant(&args.max_formant)?;
     let work = || -> Result<(), Error> {
         match (&args.txy, &args.dir) {
             (Some(txy), None) => run_one(&args, txy),
@@ -146,6 +143,7 @@ fn load_shared(args: &EvalArgs, with_codebook: bool) -> Result<Shared, Error> {
         speaker,
         codebook,
         palate,
+        max_formant: super::parse_max_formant(&args.max_formant)?,
     })
 }
 
@@ -162,7 +160,9 @@ fn read_anatomy(pal: Option<&Path>, pha: Option<&Path>) -> Result<Anatomy, Error
 
 fn analysis_settings(args: &EvalArgs) -> AnalysisSettings {
     let mut s = AnalysisSettings::default();
-    s.formant.max_formant_hz = args.max_formant;
+    if let Ok(Some(hz)) = super::parse_max_formant(&args.max_formant) {
+        s.formant.max_formant_hz = hz;
+    }
     s
 }
 
@@ -180,7 +180,8 @@ fn invert_wav(shared: &Shared, wav: &Path, settings: &AnalysisSettings) -> Resul
         .as_ref()
         .expect("codebook loaded for inversions");
     let problem = Problem::new(&shared.forward, &shared.speaker, codebook)?;
-    let (track, _) = analysis::analyse_wav(wav, ChannelSelect::Mix, settings)?;
+    let (track, _) =
+        super::analyse_for_inversion(wav, ChannelSelect::Mix, settings, shared.max_formant)?;
     let inv = inverse::invert(
         &problem,
         &track,

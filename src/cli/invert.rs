@@ -6,7 +6,7 @@ use std::time::Instant;
 use vtinv::acoustics::{
     normalize_peak, synthesize, write_wav, AreaFunction, Section, SynthesisSettings,
 };
-use vtinv::analysis::{self, AnalysisSettings, ChannelSelect};
+use vtinv::analysis::{AnalysisSettings, ChannelSelect};
 use vtinv::codebook::{self, Codebook, ModelForward};
 use vtinv::eval::fixture::{synth_txy, FixtureOptions};
 use vtinv::eval::xrmb::{write_txy, Pellet, PelletTrack};
@@ -54,9 +54,11 @@ pub struct InvertArgs {
     /// (a uniform vocal-tract length factor), or `auto` to estimate it in 0.85-1.20.
     #[arg(long, default_value = "1")]
     pub formant_scale: String,
-    /// Maximum formant of the analysis (Hz): 5000 for a man, about 5500 for a woman.
-    #[arg(long, default_value_t = 5000.0, allow_negative_numbers = true)]
-    pub max_formant: f64,
+    /// Maximum formant of the analysis (Hz; 5000 for a typical man, about 5500 for a woman),
+    /// or `auto`: the ceiling whose F1-F3 tracks are smoothest, chosen per recording in
+    /// 4300-5500 Hz (nearest 5000 among equally smooth ones; opt-in, see README).
+    #[arg(long, default_value = "5000", allow_negative_numbers = true)]
+    pub max_formant: String,
     /// Analysis frame step (ms).
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub step_ms: f64,
@@ -81,12 +83,7 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
             args.step_ms
         )));
     }
-    if !(args.max_formant.is_finite() && args.max_formant > 0.0) {
-        return Err(Error::InvalidArgument(format!(
-            "--max-formant {}: must be a positive frequency in Hz",
-            args.max_formant
-        )));
-    }
+    let max_formant = super::parse_max_formant(&args.max_formant)?;
     let settings = InversionSettings {
         candidates: args.candidates,
         dynamic_iterations: args.dynamic_iterations,
@@ -95,7 +92,9 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     };
     settings.validate()?;
     let mut analysis_settings = AnalysisSettings::default();
-    analysis_settings.formant.max_formant_hz = args.max_formant;
+    if let Some(hz) = max_formant {
+        analysis_settings.formant.max_formant_hz = hz;
+    }
     analysis_settings.formant.time_step_s = args.step_ms / 1000.0;
     let channel = args
         .channel
@@ -107,7 +106,8 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     let (codebook, codebook_name) = load_codebook(args.codebook.as_deref(), &forward)?;
     let problem = Problem::new(&forward, &speaker, &codebook)?;
     let work = || -> Result<Inversion, Error> {
-        let (track, _) = analysis::analyse_wav(&args.input, channel, &analysis_settings)?;
+        let (track, ceiling) =
+            super::analyse_for_inversion(&args.input, channel, &analysis_settings, max_formant)?;
         let bar = progress_bar(args.quiet);
         let progress = |stage: &str, done: usize, total: usize| {
             if let Some(b) = &bar {
@@ -116,7 +116,8 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
                 b.set_message(stage.to_string());
             }
         };
-        let inv = inverse::invert(&problem, &track, &settings, &progress)?;
+        let mut inv = inverse::invert(&problem, &track, &settings, &progress)?;
+        inv.analysis_max_formant_hz = Some(ceiling);
         if let Some(b) = bar {
             b.finish_and_clear();
         }
@@ -206,6 +207,9 @@ fn print_summary(inv: &Inversion, input: &Path, duration_s: f64) {
         s.voiced_frames,
         s.refined_frames
     );
+    if let Some(hz) = inv.analysis_max_formant_hz {
+        println!("  analysis ceiling (max formant): {hz:.0} Hz");
+    }
     if s.formant_scale != 1.0 {
         println!("  speaker formant scale: {:.3}", s.formant_scale);
     }

@@ -54,3 +54,43 @@ pub fn probe_input(
     }
     Ok(info)
 }
+
+/// `--max-formant`: `auto` (chosen per recording, see [`vtinv::analysis::ceiling`]) or a
+/// frequency in Hz.
+pub fn parse_max_formant(text: &str) -> Result<Option<f64>, vtinv::Error> {
+    if text == "auto" {
+        return Ok(None);
+    }
+    match text.parse::<f64>() {
+        Ok(hz) if hz.is_finite() && hz > 0.0 => Ok(Some(hz)),
+        _ => Err(vtinv::Error::InvalidArgument(format!(
+            "--max-formant {text:?}: `auto` or a positive frequency in Hz"
+        ))),
+    }
+}
+
+/// Analyse a WAV for the inversion: with the given ceiling, or the one chosen for the
+/// recording (`None`). Returns the track and the ceiling used (Hz).
+pub fn analyse_for_inversion(
+    path: &Path,
+    channel: vtinv::analysis::ChannelSelect,
+    settings: &vtinv::analysis::AnalysisSettings,
+    max_formant_hz: Option<f64>,
+) -> Result<(vtinv::analysis::Track, f64), vtinv::Error> {
+    use vtinv::analysis;
+    match max_formant_hz {
+        Some(hz) => {
+            let mut s = settings.clone();
+            s.formant.max_formant_hz = hz;
+            Ok((analysis::analyse_wav(path, channel, &s)?.0, hz))
+        }
+        None => {
+            let (track, choice) = analysis::analyse_with_chosen_ceiling(
+                settings,
+                &analysis::CeilingSearch::default(),
+                |s| analysis::analyse_wav(path, channel, s).map(|r| r.0),
+            )?;
+            Ok((track, choice.max_formant_hz))
+        }
+    }
+}

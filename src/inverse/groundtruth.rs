@@ -83,4 +83,21 @@ impl GroundTruth {
             .min(self.frames.len() - 1);
         super::output::model_points_mm(&forward.model, &self.frames[k].positions)
     }
+
+    /// The true F1-F4 (Hz) of the model's tract at time `t` (nearest simulation frame), with
+    /// the codebook pipeline's acoustics; `None` when the tract is closed there.
+    pub fn formants_at(&self, forward: &ModelForward, t: f64) -> Option<[f64; 4]> {
+        let k = self
+            .frames
+            .partition_point(|f| f.time_s < t)
+            .min(self.frames.len().checked_sub(1)?);
+        let g = &self.frames[k];
+        let shape = forward
+            .grid()
+            .area_function(&forward.model, &g.positions, &g.activations)
+            .ok()?;
+        forward
+            .formants_of(&area_function_of(&shape).ok()?)
+            .map(|f| f.0)
+    }
 }

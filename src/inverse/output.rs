@@ -93,6 +93,9 @@ pub struct Inversion {
     pub version: String,
     pub codebook: String,
     pub codebook_fingerprint: String,
+    /// The analysis ceiling (maximum formant, Hz) of the measured tracks, when the caller
+    /// analysed the recording (the CLI: chosen per recording unless given).
+    pub analysis_max_formant_hz: Option<f64>,
     pub units: String,
     pub settings: InversionSettings,
     pub summary: InversionSummary,
@@ -300,6 +303,7 @@ pub fn assemble(
         version: crate::VERSION.to_string(),
         codebook: String::new(),
         codebook_fingerprint: format!("{:016x}", problem.codebook.header.fingerprint),
+        analysis_max_formant_hz: None,
         units: "time s, formants Hz, points mm (incisor frame: x anterior, y up), areas cm2, \
                 lengths cm, activations 0-1"
             .into(),

@@ -277,6 +277,7 @@ fn refine_block(
 
 /// The antagonist rule inside a QP: of each pair, a muscle already active keeps its partner
 /// at 0; when both are at 0, only the one whose increase lowers the misfit faster may move.
+#[allow(clippy::too_many_arguments)]
 fn lock_antagonists(
     problem: &Problem<'_>,
     map: &[f64],

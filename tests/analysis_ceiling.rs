@@ -1,0 +1,120 @@
+//! The analysis ceiling chosen per recording (`vtinv::analysis::ceiling`): on speech from
+//! vtinv's own (17-19 cm) tract it must come out below Praat's 5000 Hz and remove the F2/F3
+//! bias that 5000 Hz leaves; without voiced frames it keeps the reference; bad settings are
+//! refused.
+
+use vtinv::analysis::{
+    analyse_samples, analyse_with_chosen_ceiling, AnalysisSettings, CeilingSearch, Track,
+};
+use vtinv::codebook::ModelForward;
+use vtinv::control::TargetSequence;
+use vtinv::inverse::groundtruth::{declining_f0, generate, GroundTruth};
+use vtinv::model::Speaker;
+
+/// Mean signed relative error of F2 and F3 over voiced frames against the true formants.
+fn f23_bias(forward: &ModelForward, gt: &GroundTruth, track: &Track) -> [f64; 2] {
+    let (mut sum, mut n) = ([0.0; 2], [0usize; 2]);
+    for f in track.frames.iter().filter(|f| f.voiced) {
+        let truth = gt.formants_at(forward, f.time_s).unwrap();
+        for q in 0..2 {
+            if let Some(m) = f.formants_hz[q + 1] {
+                sum[q] += (m - truth[q + 1]) / truth[q + 1];
+                n[q] += 1;
+            }
+        }
+    }
+    [sum[0] / n[0].max(1) as f64, sum[1] / n[1].max(1) as f64]
+}
+
+#[test]
+fn model_speech_gets_a_lower_ceiling_and_loses_its_f2_f3_bias() {
+    // A rounded back-to-front sequence (not one of the inversion round trip's).
+    const SEQUENCE: &str = "hold_ms = 250
+[[target]]
+time_ms = 0
+tongue_dorsum_mm = [-50, 10]
+jaw_mm = [-3, -6]
+[[target]]
+time_ms = 300
+tongue_dorsum_mm = [-62, 6]
+jaw_mm = [-4, -8]
+lip_rounding = 0.8
+[[target]]
+time_ms = 650
+tongue_dorsum_mm = [-48, 5]
+jaw_mm = [-3.5, -10]
+";
+    let speaker = Speaker::default_male();
+    let forward = ModelForward::new(&speaker).unwrap();
+    let seq = TargetSequence::from_toml(SEQUENCE, &speaker).unwrap();
+    let gt = generate(&forward, &seq, &declining_f0(120.0), 16000).unwrap();
+    let samples: Vec<f64> = gt.samples.iter().map(|&v| v as f64).collect();
+    let base = AnalysisSettings::default();
+    let fixed = analyse_samples(&samples, 16000, &base).unwrap();
+    let (chosen, choice) = analyse_with_chosen_ceiling(&base, &CeilingSearch::default(), |s| {
+        analyse_samples(&samples, 16000, s)
+    })
+    .unwrap();
+    let (b_fixed, b_chosen) = (
+        f23_bias(&forward, &gt, &fixed),
+        f23_bias(&forward, &gt, &chosen),
+    );
+    println!(
+        "ceiling {:.0} Hz; F2/F3 bias at 5000 Hz {:+.1} / {:+.1} %, at the chosen one {:+.1} / {:+.1} %",
+        choice.max_formant_hz,
+        100.0 * b_fixed[0],
+        100.0 * b_fixed[1],
+        100.0 * b_chosen[0],
+        100.0 * b_chosen[1]
+    );
+    assert!(choice.max_formant_hz < 4900.0, "{choice:?}");
+    assert_eq!(
+        choice.roughness.len(),
+        CeilingSearch::default().grid().len()
+    );
+    // The default ceiling's bias is real (premise) and the chosen ceiling removes most of it.
+    assert!(
+        b_fixed[1] > 0.05,
+        "premise: F3 bias at 5000 Hz {}",
+        b_fixed[1]
+    );
+    for q in 0..2 {
+        assert!(
+            b_chosen[q].abs() < 0.3 * b_fixed[q].abs().max(0.01),
+            "F{} bias {} at the chosen ceiling vs {} at 5000 Hz",
+            q + 2,
+            b_chosen[q],
+            b_fixed[q]
+        );
+    }
+}
+
+#[test]
+fn silence_keeps_the_reference_ceiling_and_bad_searches_are_refused() {
+    let silence = vec![0.0; 16000];
+    let base = AnalysisSettings::default();
+    let (_, choice) = analyse_with_chosen_ceiling(&base, &CeilingSearch::default(), |s| {
+        analyse_samples(&silence, 16000, s)
+    })
+    .unwrap();
+    assert_eq!(choice.max_formant_hz, 5000.0);
+    assert!(choice.roughness.iter().all(|r| r.1.is_none()));
+    for bad in [
+        CeilingSearch {
+            step_hz: 0.0,
+            ..Default::default()
+        },
+        CeilingSearch {
+            lowest_hz: 6000.0,
+            ..Default::default()
+        },
+        CeilingSearch {
+            tolerance: f64::NAN,
+            ..Default::default()
+        },
+    ] {
+        let e = analyse_with_chosen_ceiling(&base, &bad, |s| analyse_samples(&silence, 16000, s))
+            .unwrap_err();
+        assert!(e.to_string().contains("ceiling search"), "{e}");
+    }
+}
