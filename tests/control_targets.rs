@@ -125,6 +125,11 @@ const REACH_TIME_S: f64 = 0.3;
 const STATICALLY_REACHABLE_CM: f64 = 0.05;
 /// An unreachable target: the point moves less than this over the last 100 ms (cm)...
 const SETTLED_MOTION_CM: f64 = 0.03;
+/// ... of a hold this long (ms). 1.5 s: with the activations held constant, the model's own
+/// ~16 Hz mode at a 1 cm back target decays slowly (0.2 mm of motion 1 s after the step,
+/// 0.04 mm after 2 s); the controlled run moves 0.33 mm in the last 100 ms of 1 s, 0.19 mm
+/// of 1.5 s, 0.08 mm of 2 s: a decaying transient, not a limit cycle.
+const SETTLE_HOLD_MS: f64 = 1500.0;
 /// ... and ends no farther from the target than the nearest statically reachable point of
 /// an independent grid of static equilibria, plus this (cm).
 const NEAREST_SLACK_CM: f64 = 0.1;
@@ -139,6 +144,9 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
+/// (time (s), control-point position (cm), activations) per step of a run.
+type Run = Vec<(f64, [f64; 2], Vec<f64>)>;
+
 /// Drive `point` to `target` from rest for `hold_ms`; returns (time, position) per step.
 fn run_to(
     model: &Model,
@@ -147,7 +155,7 @@ fn run_to(
     point: ControlPoint,
     target: [f64; 2],
     hold_ms: f64,
-) -> Vec<(f64, [f64; 2], Vec<f64>)> {
+) -> Run {
     let seq = TargetSequence::from_toml(
         &format!(
             "hold_ms = {hold_ms}\n[[target]]\ntime_ms = 0\n{}_mm = [{}, {}]\n",
@@ -183,7 +191,38 @@ fn hold_of(
     hold_activation(model, ws, &targets, &model.rest_map(), None, &settings).unwrap()
 }
 
-fn at(run: &[(f64, [f64; 2], Vec<f64>)], t: f64) -> [f64; 2] {
+/// Hold a dorsum target for [`SETTLE_HOLD_MS`] from rest (positions finite, activations in
+/// [0, 1] throughout); returns the run, its last position and how far from it the dorsum
+/// was over the last 100 ms (cm).
+fn settle_dorsum(
+    model: &Model,
+    speaker: &Speaker,
+    ws: &MuscleWorkspace,
+    target: [f64; 2],
+) -> (Run, [f64; 2], f64) {
+    let run = run_to(
+        model,
+        speaker,
+        ws,
+        ControlPoint::TongueDorsum,
+        target,
+        SETTLE_HOLD_MS,
+    );
+    assert!(run
+        .iter()
+        .all(|(_, p, a)| p.iter().all(|v| v.is_finite())
+            && a.iter().all(|v| (0.0..=1.0).contains(v))));
+    let end = run.last().unwrap().0;
+    let last = at(&run, end);
+    let motion = run
+        .iter()
+        .filter(|(t, _, _)| *t >= end - 0.1)
+        .map(|(_, p, _)| dist(*p, last))
+        .fold(0.0, f64::max);
+    (run, last, motion)
+}
+
+fn at(run: &Run, t: f64) -> [f64; 2] {
     run.iter()
         .find(|(time, _, _)| *time >= t - 1e-9)
         .unwrap_or_else(|| run.last().unwrap())
@@ -255,10 +294,10 @@ fn reachable_targets_are_reached_within_a_millimetre_in_300_ms() {
             failures.push(format!("{label}: {:.2} mm", 10.0 * e(REACH_TIME_S)));
         }
     }
-    // Not asserted, measured for the record: directions where the controller is slower, the
-    // 1 cm targets of the issue in eight directions (all beyond the tongue muscles' own static
-    // reach; the static reach with the jaw recruited, and the error at 300 ms), and the
-    // fastest possible forward move (GGp and GGm fully active from rest).
+    // Not asserted, measured for the record: directions where the controller is slower, and
+    // the fastest possible forward move (GGp and GGm fully active from rest). The 1 cm
+    // targets of the issue in every direction are measured in
+    // `one_centimetre_targets_in_every_direction_end_bounded_and_most_settle`.
     for (label, target) in [
         ("dorsum 6 mm back-down", polar(d, 0.6, 225.0)),
         ("dorsum 6 mm down-forward", polar(d, 0.6, 315.0)),
@@ -273,31 +312,6 @@ fn reachable_targets_are_reached_within_a_millimetre_in_300_ms() {
         );
         println!(
             "(not asserted) {label}: {:.2} mm at 300 ms",
-            10.0 * dist(at(&run, REACH_TIME_S), target)
-        );
-    }
-    for deg in [0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0] {
-        let target = polar(d, 1.0, deg);
-        let own = hold_of(&model, &ws, ControlPoint::TongueDorsum, target, true);
-        let hold = hold_of(&model, &ws, ControlPoint::TongueDorsum, target, false);
-        let run = run_to(
-            &model,
-            &speaker,
-            &ws,
-            ControlPoint::TongueDorsum,
-            target,
-            300.0,
-        );
-        println!(
-            "(not asserted) dorsum 1 cm at {deg:3} deg: static reach leaves {:.2} mm with the \
-             tongue's own muscles, {:.2} mm with the hold ({}), {:.2} mm at 300 ms",
-            10.0 * own.residual_cm,
-            10.0 * hold.residual_cm,
-            if hold.jaw_recruited {
-                "jaw recruited"
-            } else {
-                "tongue alone"
-            },
             10.0 * dist(at(&run, REACH_TIME_S), target)
         );
     }
@@ -366,50 +380,28 @@ fn unreachable_targets_end_at_the_nearest_reachable_point_without_oscillation() 
             ControlPoint::TongueDorsum.position(&model, &st.positions)
         })
         .collect();
-    // (label, target, asserted): straight back is measured but not asserted: there the
-    // hold saturates SG, whose fast response swings the free jaw by several mm, and the
-    // dorsum keeps oscillating (about 1.6 mm in the last 100 ms of a 1 s hold with the
-    // tongue's own muscles; about 5 mm with the jaw recruited, SG and TEp saturated).
-    for (label, target, asserted) in [
-        ("dorsum 1 cm up", polar(d, 1.0, 90.0), true),
-        ("dorsum 1.5 cm up-back", polar(d, 1.5, 135.0), true),
-        ("dorsum 1 cm back", polar(d, 1.0, 180.0), false),
+    // Straight back the hold saturates SG and TEp: it settled only once saturated muscles
+    // left the feedback and the tongue's error stopped driving the jaw at unreachable
+    // targets (before, 4 mm of motion in the last 100 ms of a 1 s hold).
+    for (label, target) in [
+        ("dorsum 1 cm up", polar(d, 1.0, 90.0)),
+        ("dorsum 1.5 cm up-back", polar(d, 1.5, 135.0)),
+        ("dorsum 1 cm back", polar(d, 1.0, 180.0)),
     ] {
         let nearest = reachable
             .iter()
             .map(|&p| dist(p, target))
             .fold(f64::INFINITY, f64::min);
-        let run = run_to(
-            &model,
-            &speaker,
-            &ws,
-            ControlPoint::TongueDorsum,
-            target,
-            1000.0,
-        );
-        assert!(run
-            .iter()
-            .all(|(_, p, a)| p.iter().chain(a.iter()).all(|v| v.is_finite())));
-        let end = run.last().unwrap().0;
-        let last = at(&run, end);
-        let motion = run
-            .iter()
-            .filter(|(t, _, _)| *t >= end - 0.1)
-            .map(|(_, p, _)| dist(*p, last))
-            .fold(0.0, f64::max);
+        let (run, last, motion) = settle_dorsum(&model, &speaker, &ws, target);
         let e_end = dist(last, target);
         println!(
-            "{}{label}: error {:.2} mm at 300 ms, {:.2} mm at the end (nearest static grid \
+            "{label}: error {:.2} mm at 300 ms, {:.2} mm at the end (nearest static grid \
              point {:.2} mm); last 100 ms within {:.3} mm of the end",
-            if asserted { "" } else { "(not asserted) " },
             10.0 * dist(at(&run, 0.3), target),
             10.0 * e_end,
             10.0 * nearest,
             10.0 * motion
         );
-        if !asserted {
-            continue;
-        }
         assert!(
             motion < SETTLED_MOTION_CM,
             "{label}: still moving {motion} cm"
@@ -423,6 +415,48 @@ fn unreachable_targets_end_at_the_nearest_reachable_point_without_oscillation() 
             "{label}: premise broken, the target is nearly reachable ({nearest} cm)"
         );
     }
+}
+
+#[test]
+fn one_centimetre_targets_in_every_direction_end_bounded_and_most_settle() {
+    let (model, speaker, ws) = setup();
+    let d = ControlPoint::TongueDorsum.position(&model, &model.body.rest);
+    // The 1 cm dorsum targets of the issue every 45 degrees, and the forward-up ones between
+    // (the jaw-recruited targets that still oscillate). Measured: the static reach with the
+    // tongue's own muscles and with the hold, the error at 300 ms and at the end of the
+    // hold, and the motion in its last 100 ms. Asserted: finite and bounded everywhere, and
+    // settled (as the unreachable targets above) in the directions listed as settling.
+    let settling = [0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0];
+    let mut unsettled = Vec::new();
+    for deg in [
+        0.0, 10.0, 15.0, 20.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0,
+    ] {
+        let target = polar(d, 1.0, deg);
+        let own = hold_of(&model, &ws, ControlPoint::TongueDorsum, target, true);
+        let hold = hold_of(&model, &ws, ControlPoint::TongueDorsum, target, false);
+        let (run, last, motion) = settle_dorsum(&model, &speaker, &ws, target);
+        let settles = settling.contains(&deg);
+        println!(
+            "{}dorsum 1 cm at {deg:3} deg: static reach leaves {:.2} mm with the tongue's own \
+             muscles, {:.2} mm with the hold ({}); {:.2} mm at 300 ms, {:.2} mm at the end, \
+             last 100 ms within {:.3} mm of the end",
+            if settles { "" } else { "(not asserted) " },
+            10.0 * own.residual_cm,
+            10.0 * hold.residual_cm,
+            if hold.jaw_recruited {
+                "jaw recruited"
+            } else {
+                "tongue alone"
+            },
+            10.0 * dist(at(&run, REACH_TIME_S), target),
+            10.0 * dist(last, target),
+            10.0 * motion
+        );
+        if settles && motion >= SETTLED_MOTION_CM {
+            unsettled.push(format!("{deg} deg: {:.3} mm", 10.0 * motion));
+        }
+    }
+    assert!(unsettled.is_empty(), "still moving: {unsettled:?}");
 }
 
 #[test]

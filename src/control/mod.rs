@@ -17,17 +17,23 @@
 //!   so a far target is driven at full activation first and the drive falls back to the
 //!   hold as the point arrives (overdrive, then settle). The feedback acts through the
 //!   muscles of the hold (its synergy), each weighted by its share of the hold. Of an
-//!   antagonist pair only the one with the larger drive acts.
+//!   antagonist pair only the one with the larger drive acts. A muscle the hold saturates
+//!   (activation 1) stays there: it cannot add activation, its feedback could only relax
+//!   it, away from the target (anti-windup), and that one-sided feedback made unreachable
+//!   targets oscillate.
 //! * **Jaw recruitment.** Tongue height is jaw plus tongue: the jaw carries the tongue, and
 //!   the companion work on this model controls dorsum height jointly with the jaw. So when a
 //!   tongue point (dorsum or tip) has a target, the jaw has none (it is free) and the tongue's
 //!   own muscles cannot hold the target (they leave more than
 //!   [`HoldSettings::jaw_recruitment_cm`]), the jaw's openers and closers join the tongue
 //!   point's synergy: the hold is solved again with them (by their coupling to the tongue
-//!   point), the tongue's feedback acts through them too, and the jaw itself aims at its
-//!   place in the hold through its own feedback (which damps the light jaw). A target the
-//!   tongue reaches alone keeps the tongue's muscles only, and a jaw with its own target
-//!   keeps its muscles for itself (the phones of the speaker's table all set the jaw).
+//!   point), the tongue's feedback acts through them too when the recruited hold reaches
+//!   the target, and the jaw itself aims at its place in the hold through its own feedback
+//!   (which damps the light jaw). At a target still unreachable the jaw is held at its
+//!   place by its own feedback alone: the tongue's error driving the fast jaw made it ring.
+//!   A target the tongue reaches alone keeps the tongue's muscles only, and a jaw with its
+//!   own target keeps its muscles for itself (the phones of the speaker's table all set the
+//!   jaw).
 
 mod hold;
 mod sequence;
@@ -153,7 +159,15 @@ impl Controller {
                 continue;
             };
             let hold = self.hold.as_ref();
-            let vectors = workspace.synergy(c, hold.is_some_and(|hd| hd.jaw_recruited));
+            // The tongue's feedback acts through the recruited jaw's muscles only when the
+            // recruited hold reaches the target. At an unreachable target the point sits on
+            // the boundary of its reachable set, and a tongue error driving the light, fast
+            // jaw (the tongue lags it) makes the jaw ring (DIG or TEp saturated, 4 mm of
+            // motion 1 s after a 1 cm back target); there the jaw is held at its place in
+            // the hold by its own feedback alone.
+            let via_jaw = hold
+                .is_some_and(|hd| hd.jaw_recruited && hd.residual_cm <= s.hold.jaw_recruitment_cm);
+            let vectors = workspace.synergy(c, via_jaw);
             let Some(aim) = hold
                 .and_then(|hd| hd.reached.get(c).copied().flatten())
                 .or(*target)
@@ -199,6 +213,13 @@ impl Controller {
                     continue;
                 }
                 driven[i] = true;
+                // Anti-windup: a muscle the hold saturates cannot add activation, so its
+                // feedback could only relax it, away from the target it pulls towards; it
+                // stays at its bound and the feedback acts through the unsaturated muscles.
+                // (That one-sided feedback kept SG and HG swinging at a 1 cm back target.)
+                if hold.is_some_and(|hd| hd.activations.get(i).is_some_and(|&a| a >= 1.0)) {
+                    continue;
+                }
                 projection[i] += w * (d[0] * v[0] + d[1] * v[1]) / norm2;
             }
         }
