@@ -17,7 +17,7 @@
 //! 4700 Hz and rough from 4900 Hz on, and the chosen ceiling (4600 Hz) removes the +9 / +17 %
 //! F2/F3 bias left at 5000 Hz. It is not the default because the inversion's shape error does
 //! not follow: on the round trip's held-out sequences it lowered one (a-i-a 3.7 -> 3.1 mm) and
-//! raised the other (e-o 3.3 -> 4.9 mm) while the formant fit improved on both (README).
+//! raised the other (e-o 4.8 -> 5.0 mm) while the formant fit improved on both (README).
 
 use super::{AnalysisError, AnalysisSettings, Track};
 
