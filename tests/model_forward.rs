@@ -244,11 +244,9 @@ fn deformed_state(m: &Model) -> Vec<V3> {
     sim.positions().to_vec()
 }
 
-#[test]
-fn sparse_cholesky_matches_a_dense_solve() {
-    const REL_TOL: f64 = 1e-8;
-    let m = model();
-    let x = deformed_state(&m);
+/// The full-tangent step matrix (2M/h^2 + 11B/6h + K, h = 2 ms) at configuration `x`, at rest
+/// and with no activation.
+fn step_matrix_at(m: &Model, x: &[V3]) -> MatrixValues {
     let sys = &m.system;
     let n = x.len();
     let mut f = vec![V3::zeros(); n];
@@ -258,13 +256,11 @@ fn sparse_cholesky_matches_a_dense_solve() {
     );
     let mut a = MatrixValues::zeros(&sys.pattern);
     let h = 0.002;
-    let v = vec![V3::zeros(); n];
-    let map = m.rest_map();
     sys.evaluate(
         &m.body,
-        &x,
-        Some(&v),
-        &map,
+        x,
+        Some(&vec![V3::zeros(); n]),
+        &m.rest_map(),
         None,
         &mut mw,
         &mut ln,
@@ -279,6 +275,16 @@ fn sparse_cholesky_matches_a_dense_solve() {
             },
         )),
     );
+    a
+}
+
+#[test]
+fn sparse_cholesky_matches_a_dense_solve() {
+    const REL_TOL: f64 = 1e-8;
+    let m = model();
+    let x = deformed_state(&m);
+    let sys = &m.system;
+    let a = step_matrix_at(&m, &x);
     let nr = sys.pattern.n;
     let b: Vec<f64> = (0..nr).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
     let mut xs = b.clone();
@@ -855,30 +861,7 @@ fn condyle_corrected_reused_factor_solves_the_corrected_matrix() {
     let (mut q0, mut q1) = (vec![0.0; nr], vec![0.0; nr]);
     sys.dofs.restrict(&x0, &mut q0);
     sys.dofs.restrict(&x1, &mut q1);
-    let n = x0.len();
-    let (mut mw, mut ln) = (vec![0.0; body.fibres.len()], vec![0.0; body.fibres.len()]);
-    let mut f = vec![V3::zeros(); n];
-    let mut a = MatrixValues::zeros(&sys.pattern);
-    let h = 0.002;
-    sys.evaluate(
-        body,
-        &x0,
-        Some(&vec![V3::zeros(); n]),
-        &m.rest_map(),
-        None,
-        &mut mw,
-        &mut ln,
-        &mut f,
-        Some((
-            &mut a,
-            MatrixCoefficients {
-                mass: 2.0 / (h * h),
-                damping: 11.0 / (6.0 * h),
-                stiffness: 1.0,
-                exact_geometric: false,
-            },
-        )),
-    );
+    let a = step_matrix_at(&m, &x0);
     let mut solver = SpdSolver::new(&sys.pattern);
     solver.factorize(&a).unwrap();
     let mut correction = CondyleCorrection::new(body, &sys.dofs, 2.0);
