@@ -1,7 +1,7 @@
 //! Codebook benchmarks: k-NN query rate over 1M entries (goal >= 10 000 queries/s, k = 20),
 //! build throughput with the toy model (driver overhead: sampling, encoding, journal, final
-//! file) and with the real model (a 512-entry build with the default sampling: two
-//! warm-start groups, on the default rayon pool).
+//! file) and with the real model (a 2048-entry build with the default sampling: two
+//! warm-start groups of 1024, one per thread of the default rayon pool on two cores).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;
@@ -70,12 +70,12 @@ fn build_real_model(c: &mut Criterion) {
     std::fs::create_dir_all(&dir).unwrap();
     let model = ModelForward::default_male().unwrap();
     let spec = default_sampling(&model.layout(), &Speaker::default_male()).unwrap();
-    let n = 512u64;
+    let n = 2 * vtinv::codebook::forward::WARM_GROUP as u64;
     let out = dir.join("real.vtcb");
     let mut g = c.benchmark_group("build_real_model");
     g.throughput(Throughput::Elements(n));
     g.sample_size(10);
-    g.bench_function("512_entries", |b| {
+    g.bench_function("2048_entries", |b| {
         b.iter(|| black_box(build(&model, &spec, &BuildOptions::new(1, n), &out).unwrap()))
     });
     g.finish();

@@ -52,10 +52,13 @@ use std::cell::RefCell;
 /// stores (e.g. point definitions, flag rules, resampling).
 pub const FORWARD_REVISION: u32 = 2;
 /// Entries per warm-start group of codebook builds ([`ForwardModel::group_size`]): larger
-/// groups give each static solve a nearer solved neighbour (mean Newton iterations per entry
-/// 12.3 from rest, 8.5 with groups of 64, 6.7 with 256, measured on 512 default-sampling
-/// entries), smaller ones allow finer sharding (a shard owns whole groups).
-pub const WARM_GROUP: usize = 256;
+/// groups give each static solve a nearer solved neighbour, smaller ones allow finer sharding
+/// and parallelism (a shard owns whole groups; one thread solves a group). Mean Newton
+/// iterations per entry on the first 2048 default-sampling entries: 12.7 from rest, 5.58 with
+/// groups of 256, 5.14 with 512, 4.81 with 1024, 4.58 with 2048 (session 5). 1024 still splits
+/// the shipped 10 000-entry build into ten groups, five per thread on two cores; 2048 would
+/// leave one thread with three of five.
+pub const WARM_GROUP: usize = 1024;
 /// Area-function sections stored per entry.
 pub const N_SECTIONS: usize = 40;
 /// Stored points (mm, incisor frame).

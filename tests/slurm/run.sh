@@ -258,8 +258,9 @@ log "OK: merged codebook byte-identical to the single build; per-task (1 core) r
 REC=$(record_bytes_of "$T/ref.vtcb")
 
 # ---------------------------------------------------------------- 2. failure drill
-# Shards of 1280 entries = 5 chunks of 256: a 1-thread build journals its first batch of 4
-# chunks after ~25-50 s, and the last chunk leaves a window of several seconds to cancel it.
+# 2560 entries = warm-start groups of 1024, 1024 and 512; task 1 owns the last two, journalled
+# as two chunks (a chunk holds whole groups): once the first is in its journal, the second
+# (512 entries, several seconds on one core) leaves a window to cancel it.
 N2=2560
 S2=2
 K=1
