@@ -260,27 +260,48 @@ impl MatrixValues {
 /// Sparse Cholesky of a symmetric positive definite matrix on a fixed pattern: the symbolic
 /// analysis (AMD ordering, supernodes) is done once; [`SpdSolver::factorize`] redoes only the
 /// numeric part, and solves reuse caller-independent scratch owned by the solver.
+///
+/// The ordering is applied here, once: the factorisation is set up on the AMD-permuted
+/// pattern with the identity ordering, and each [`SpdSolver::factorize`] gathers the lower
+/// triangle of the permuted matrix through a precomputed index map. faer would otherwise
+/// permute the whole matrix (a counting sort of both triangles) at every factorisation, about
+/// a fifth of its cost here. Same pivots, same operations: the factor is bitwise the one faer
+/// computes with the AMD ordering itself.
 pub struct SpdSolver {
     // Shared between clones: the symbolic analysis depends on the pattern only.
-    symbolic_matrix: Arc<SymbolicSparseColMat<usize>>,
-    symbolic: Arc<SymbolicCholesky<usize>>,
+    shared: Arc<SpdSymbolic>,
     l_values: Vec<f64>,
+    /// Lower triangle of the permuted matrix, in `shared.lower` order.
+    lower_values: Vec<f64>,
+    /// Right-hand side in the permuted order.
+    permuted_rhs: Vec<f64>,
     scratch: MemBuffer,
     factorized: bool,
+}
+
+/// The pattern-only part of an [`SpdSolver`].
+struct SpdSymbolic {
+    /// Lower triangle of P A P^T (P: the fill-reducing ordering), sorted rows.
+    lower: SymbolicSparseColMat<usize>,
+    /// For each value of `lower`, its index in the caller's full-storage values.
+    source: Vec<usize>,
+    /// `perm[i]`: the original unknown at permuted position i.
+    perm: Vec<usize>,
+    symbolic: SymbolicCholesky<usize>,
 }
 
 /// A clone shares the symbolic analysis (no new ordering or elimination tree) and owns fresh
 /// numeric storage and scratch, unfactorised.
 impl Clone for SpdSolver {
     fn clone(&self) -> Self {
-        SpdSolver::from_symbolic(self.symbolic_matrix.clone(), self.symbolic.clone())
+        SpdSolver::from_symbolic(self.shared.clone())
     }
 }
 
 impl std::fmt::Debug for SpdSolver {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SpdSolver")
-            .field("n", &self.symbolic_matrix.nrows())
+            .field("n", &self.shared.perm.len())
             .field("factor_nnz", &self.l_values.len())
             .finish()
     }
@@ -292,46 +313,96 @@ pub struct NotPositiveDefinite;
 
 impl SpdSolver {
     pub fn new(p: &Pattern) -> SpdSolver {
-        let symbolic_matrix =
+        let full =
             SymbolicSparseColMat::new_checked(p.n, p.n, p.col_ptr.clone(), None, p.row_idx.clone());
         let params = CholeskySymbolicParams {
             // Measured on this model: supernodal 0.57 ms vs simplicial 1.2 ms per factorisation.
             supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
             ..Default::default()
         };
+        let amd =
+            factorize_symbolic_cholesky(full.as_ref(), Side::Lower, SymmetricOrdering::Amd, params)
+                .expect("symbolic Cholesky of a valid pattern");
+        let (perm, inverse): (Vec<usize>, Vec<usize>) = match amd.perm() {
+            Some(perm) => {
+                let (fwd, inv) = perm.arrays();
+                (fwd.to_vec(), inv.to_vec())
+            }
+            None => ((0..p.n).collect(), (0..p.n).collect()),
+        };
+        // The permuted matrix: full pattern (for the symbolic analysis) and its lower
+        // triangle with the source index of each value (for the numeric one).
+        let mut full_cols: Vec<Vec<usize>> = vec![Vec::new(); p.n];
+        let mut lower_cols: Vec<Vec<(usize, usize)>> = vec![Vec::new(); p.n];
+        for c in 0..p.n {
+            for k in p.col_ptr[c]..p.col_ptr[c + 1] {
+                let (i, j) = (inverse[p.row_idx[k]], inverse[c]);
+                full_cols[j].push(i);
+                if i >= j {
+                    lower_cols[j].push((i, k));
+                }
+            }
+        }
+        let csc = |cols: Vec<Vec<usize>>| {
+            let mut col_ptr = vec![0];
+            let mut row_idx = Vec::new();
+            for mut col in cols {
+                col.sort_unstable();
+                row_idx.extend(col);
+                col_ptr.push(row_idx.len());
+            }
+            SymbolicSparseColMat::new_checked(p.n, p.n, col_ptr, None, row_idx)
+        };
+        let mut source = Vec::new();
+        let lower_rows: Vec<Vec<usize>> = lower_cols
+            .into_iter()
+            .map(|mut col| {
+                col.sort_unstable();
+                source.extend(col.iter().map(|&(_, k)| k));
+                col.into_iter().map(|(i, _)| i).collect()
+            })
+            .collect();
+        let permuted_full = csc(full_cols);
         let symbolic = factorize_symbolic_cholesky(
-            symbolic_matrix.as_ref(),
+            permuted_full.as_ref(),
             Side::Lower,
-            SymmetricOrdering::Amd,
+            SymmetricOrdering::Identity,
             params,
         )
         .expect("symbolic Cholesky of a valid pattern");
-        Self::from_symbolic(Arc::new(symbolic_matrix), Arc::new(symbolic))
+        Self::from_symbolic(Arc::new(SpdSymbolic {
+            lower: csc(lower_rows),
+            source,
+            perm,
+            symbolic,
+        }))
     }
 
-    fn from_symbolic(
-        symbolic_matrix: Arc<SymbolicSparseColMat<usize>>,
-        symbolic: Arc<SymbolicCholesky<usize>>,
-    ) -> SpdSolver {
+    fn from_symbolic(shared: Arc<SpdSymbolic>) -> SpdSolver {
+        let symbolic = &shared.symbolic;
         let req = StackReq::any_of(&[
             symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
             symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
         ]);
-        let l_values = vec![0.0; symbolic.len_val()];
         SpdSolver {
-            symbolic_matrix,
-            symbolic,
-            l_values,
+            l_values: vec![0.0; symbolic.len_val()],
+            lower_values: vec![0.0; shared.source.len()],
+            permuted_rhs: vec![0.0; shared.perm.len()],
             scratch: MemBuffer::new(req),
             factorized: false,
+            shared,
         }
     }
 
     /// Numeric factorisation of the matrix with the given values (lower triangle is read).
     pub fn factorize(&mut self, a: &MatrixValues) -> Result<(), NotPositiveDefinite> {
-        let mat = SparseColMatRef::new((*self.symbolic_matrix).as_ref(), &a.values);
+        let shared = &*self.shared;
+        for (v, &k) in self.lower_values.iter_mut().zip(&shared.source) {
+            *v = a.values[k];
+        }
+        let mat = SparseColMatRef::new(shared.lower.as_ref(), &self.lower_values);
         let stack = MemStack::new(&mut self.scratch);
-        let r = self.symbolic.factorize_numeric_llt(
+        let r = shared.symbolic.factorize_numeric_llt(
             &mut self.l_values,
             mat,
             Side::Lower,
@@ -347,15 +418,22 @@ impl SpdSolver {
     /// Solve A x = b in place with the last factorisation.
     pub fn solve_in_place(&mut self, b: &mut [f64]) {
         debug_assert!(self.factorized);
+        let shared = &*self.shared;
         let n = b.len();
-        let llt = LltRef::new(&self.symbolic, &self.l_values);
+        for (y, &i) in self.permuted_rhs.iter_mut().zip(&shared.perm) {
+            *y = b[i];
+        }
+        let llt = LltRef::new(&shared.symbolic, &self.l_values);
         let stack = MemStack::new(&mut self.scratch);
         llt.solve_in_place_with_conj(
             Conj::No,
-            MatMut::from_column_major_slice_mut(b, n, 1),
+            MatMut::from_column_major_slice_mut(&mut self.permuted_rhs, n, 1),
             Par::Seq,
             stack,
         );
+        for (y, &i) in self.permuted_rhs.iter().zip(&shared.perm) {
+            b[i] = *y;
+        }
     }
 
     /// Number of stored values of the Cholesky factor (fill-in diagnostics).
