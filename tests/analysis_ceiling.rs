@@ -26,10 +26,8 @@ fn f23_bias(forward: &ModelForward, gt: &GroundTruth, track: &Track) -> [f64; 2]
     [sum[0] / n[0].max(1) as f64, sum[1] / n[1].max(1) as f64]
 }
 
-#[test]
-fn model_speech_gets_a_lower_ceiling_and_loses_its_f2_f3_bias() {
-    // A rounded back-to-front sequence (not one of the inversion round trip's).
-    const SEQUENCE: &str = "hold_ms = 250
+/// A rounded back-to-front sequence (not one of the inversion round trip's).
+const SEQUENCE: &str = "hold_ms = 250
 [[target]]
 time_ms = 0
 tongue_dorsum_mm = [-50, 10]
@@ -44,12 +42,18 @@ time_ms = 650
 tongue_dorsum_mm = [-48, 5]
 jaw_mm = [-3.5, -10]
 ";
+
+#[test]
+fn model_speech_gets_a_lower_ceiling_and_loses_its_f2_f3_bias() {
     let speaker = Speaker::default_male();
     let forward = ModelForward::new(&speaker).unwrap();
     let seq = TargetSequence::from_toml(SEQUENCE, &speaker).unwrap();
     let gt = generate(&forward, &seq, &declining_f0(120.0), 16000).unwrap();
     let samples: Vec<f64> = gt.samples.iter().map(|&v| v as f64).collect();
-    let base = AnalysisSettings::default();
+    // Praat's order (10 at 5000 Hz): the bias the ceiling search is meant to remove. The
+    // default order 11 removes most of it already (see the next test).
+    let mut base = AnalysisSettings::default();
+    base.formant.extra_lpc_order = 0;
     let fixed = analyse_samples(&samples, 16000, &base).unwrap();
     let (chosen, choice) = analyse_with_chosen_ceiling(&base, &CeilingSearch::default(), |s| {
         analyse_samples(&samples, 16000, s)
@@ -86,6 +90,27 @@ jaw_mm = [-3.5, -10]
             b_chosen[q],
             b_fixed[q]
         );
+    }
+}
+
+/// At the default LPC order (11: five formants and a real pole for the spectral tilt) the
+/// 5000 Hz ceiling leaves little F2/F3 bias on the same speech. Measured +0.6 / +0.8 %.
+#[test]
+fn default_order_leaves_little_f2_f3_bias_on_model_speech() {
+    let speaker = Speaker::default_male();
+    let forward = ModelForward::new(&speaker).unwrap();
+    let seq = TargetSequence::from_toml(SEQUENCE, &speaker).unwrap();
+    let gt = generate(&forward, &seq, &declining_f0(120.0), 16000).unwrap();
+    let samples: Vec<f64> = gt.samples.iter().map(|&v| v as f64).collect();
+    let track = analyse_samples(&samples, 16000, &AnalysisSettings::default()).unwrap();
+    let b = f23_bias(&forward, &gt, &track);
+    println!(
+        "F2/F3 bias at 5000 Hz, default order: {:+.1} / {:+.1} %",
+        100.0 * b[0],
+        100.0 * b[1]
+    );
+    for (q, bias) in b.iter().enumerate() {
+        assert!(bias.abs() < 0.02, "F{} bias {bias}", q + 2);
     }
 }
 

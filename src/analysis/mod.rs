@@ -14,12 +14,13 @@
 //!   Praat: `n = floor((D - 2 L) / step) + 1` frames (D duration, L window length), centred as
 //!   a group; a recording shorter than `2 L` (50 ms by default) has no frames.
 //! - Formants: pre-emphasis from 50 Hz, Gaussian window of physical length `2 L` (Praat's
-//!   "window length" `L` = 25 ms is the effective length), LPC of order `2 * num_formants`
-//!   (on voiced frames short-time-energy weighted LP, which leans on the closed glottal
-//!   phases, [`lpc::weighted_lpc`]; Burg as Praat on the others), roots of the predictor
+//!   "window length" `L` = 25 ms is the effective length), LPC of order
+//!   `2 * num_formants + extra_lpc_order` (11 by default: five formants and one real pole for
+//!   the spectral tilt; on voiced frames short-time-energy weighted LP, which leans on the
+//!   closed glottal phases, [`lpc::weighted_lpc`]; Burg as Praat on the others), roots of the predictor
 //!   polynomial (Laguerre + polishing), candidates in `(50, max_formant - 50)` Hz; a voiced
 //!   frame whose candidates look like F1 and F2 merged into one pole pair is analysed again
-//!   at order `2 * num_formants + 2`; then the F1-F4 Viterbi tracker of [`formant`].
+//!   at an order 2 higher; then the F1-F4 Viterbi tracker of [`formant`].
 //! - Bandwidth: the -3 dB bandwidth of the pole pair, `-ln|z| * fs / π`.
 //! - F0: normalised autocorrelation with an FFT over a Hann window of `3 / f0_min` s, plus a
 //!   Viterbi path over candidates and "unvoiced" ([`pitch`]). Voicing is stricter than
@@ -220,6 +221,12 @@ impl AnalysisSettings {
             return bad(format!(
                 "energy weighting {} ms: must be in [0, 20] ms",
                 f.energy_weighting_ms
+            ));
+        }
+        if f.extra_lpc_order > 2 {
+            return bad(format!(
+                "extra LPC order {}: must be at most 2",
+                f.extra_lpc_order
             ));
         }
         if f.fallback_order_increase > 10 {
