@@ -11,11 +11,12 @@ use vtinv::analysis::{analyse_samples, analyse_wav, AnalysisSettings, ChannelSel
 
 /// Median absolute relative error over voiced frames, pooled over all vowels and F0s.
 /// The targets are 3 % for F1 and 2 % for F2 and F3, and they are the bounds.
-/// Measured: F1 2.23 %, F2 0.71 %, F3 0.69 %, worst condition F1 19.2 % (/i/ at 190 Hz),
-/// F2 3.0 %, F3 2.1 % with the default LPC order 11 (at Praat's order 10: F1 1.96 %,
-/// F2 0.85 %, F3 0.38 %, worst F1 12.9 %; with Burg LPC on all frames, as Praat: 3.81 %,
-/// 1.20 %, 0.56 %; energy-weighted LP on voiced frames removes most of the pull of F1
-/// towards a harmonic). The worst conditions are still harmonic attraction at high F0.
+/// Measured: F1, F2, F3 below 0.01 %, worst condition F1 0.17 %, F2 0.01 %, F3 0.01 %: the
+/// closed-phase refit (default) sees the free response of the all-pole filter between the
+/// pulses, so it is exact on these vowels. Without it, at LPC order 11: F1 2.23 %, F2 0.71 %,
+/// F3 0.69 %, worst F1 19.2 % (/i/ at 190 Hz); at Praat's order 10: F1 1.96 %, F2 0.85 %,
+/// F3 0.38 %, worst F1 12.9 %; with Burg LPC on all frames, as Praat: 3.81 %, 1.20 %,
+/// 0.56 %. The worst conditions there are harmonic attraction at high F0.
 const MAX_F1_ERROR: f64 = 0.03;
 const TARGET_F1_ERROR: f64 = 0.03;
 const MAX_F2_ERROR: f64 = 0.02;

@@ -21,17 +21,19 @@ const TARGET_F1_ERROR: f64 = 0.03;
 const TARGET_F2_ERROR: f64 = 0.02;
 const TARGET_F3_ERROR: f64 = 0.02;
 /// Bounds asserted (the current guarantee). Where one is looser than its target, the test
-/// prints a NOTE. Measured (16 vowels, 896 voiced frames): F1 2.13 %, F2 1.39 %, F3 0.75 %
-/// with the default LPC order 11 (order 10: 2.55 %, 1.42 %, 0.82 %; before energy-weighted
-/// LP and the /u/ tracker fixes: 6.80 %, 1.88 %, 1.21 %). All three
+/// prints a NOTE. Measured (16 vowels, 896 voiced frames): F1 0.49 %, F2 0.56 %, F3 0.52 %
+/// with the defaults (LPC order 11 and the closed-phase refit; order 11 without the refit:
+/// 2.13 %, 1.39 %, 0.75 %; order 10: 2.55 %, 1.42 %, 0.82 %; before energy-weighted LP and
+/// the /u/ tracker fixes: 6.80 %, 1.88 %, 1.21 %). All three
 /// meet the issue 4 targets. The largest per-vowel F1 errors are still harmonic attraction
 /// (Story /I/ F1 437 Hz tracked at 397 Hz, F0 190 Hz; Fant o 563 Hz at 511 Hz, F0 250 Hz).
 const MAX_F1_ERROR: f64 = 0.03;
 const MAX_F2_ERROR: f64 = 0.02;
 const MAX_F3_ERROR: f64 = 0.02;
 /// The shipped set is only /a i u/ at F0 120 Hz, so its pooled F1 median is the /i/ value:
-/// 5.92 % measured with LPC order 11, 6.80 % with order 10 (before: 10.04 %; F1 278 Hz tracked
-/// at 256 Hz, next to the 2nd harmonic at 240 Hz). F2 and F3 use the same bounds as above.
+/// 0.65 % measured with the defaults (order 11 without the closed-phase refit: 5.92 %; order
+/// 10: 6.80 %; before: 10.04 %; F1 278 Hz tracked at 256 Hz, next to the 2nd harmonic at
+/// 240 Hz). F2 and F3 use the same bounds as above.
 const MAX_SHIPPED_F1_ERROR: f64 = 0.08;
 /// Vowels on which the analysis layer is known to fail: their frames stay in the pooled
 /// medians above, but they are exempt from the per-vowel check. The area-function /u/-like

@@ -15,9 +15,9 @@
 //! Opt-in (`--max-formant auto` of `invert` and `eval`). Measured (`tests/analysis_ceiling.rs`)
 //! with Praat's LPC order (`extra_lpc_order = 0`): on speech synthesised by vtinv's own
 //! 17-19 cm tract the tracks are smooth up to about 4700 Hz and rough from 4900 Hz on, and the
-//! chosen ceiling (4600 Hz) removes the +9 / +17 % F2/F3 bias left at 5000 Hz. The default
-//! order 11 ([`super::FormantSettings::extra_lpc_order`]) removes most of that bias at 5000 Hz
-//! already. It is not the default because the inversion's shape error does
+//! chosen ceiling (4500 Hz) removes the +5 / +8 % F2/F3 bias left at 5000 Hz (+9 / +17 %, and
+//! 4600 Hz chosen, before the closed-phase refit). The default order 11
+//! ([`super::FormantSettings::extra_lpc_order`]) removes most of that bias at 5000 Hz already. It is not the default because the inversion's shape error does
 //! not follow: on the round trip's held-out sequences it lowered one (a-i-a 3.7 -> 3.1 mm) and
 //! raised the other (e-o 4.8 -> 5.0 mm) while the formant fit improved on both (README).
 

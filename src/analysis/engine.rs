@@ -8,7 +8,7 @@
 use std::collections::VecDeque;
 
 use super::formant::{FormantSettings, State, StateTable, TRACKS};
-use super::lpc::{burg, dap_refine, lpc_roots, weighted_lpc, Candidate, LpcWorkspace};
+use super::lpc::{burg, dap_refine, lpc_roots, masked_lpc, weighted_lpc, Candidate, LpcWorkspace};
 use super::pitch::{PitchAnalyzer, PitchCandidate, PitchSettings};
 use super::viterbi::FixedLagViterbi;
 use super::Frame;
@@ -85,6 +85,11 @@ pub(crate) struct Engine {
     next_frame: usize,
     // Per-frame scratch.
     frame_f: Vec<f64>,
+    /// The formant frame before windowing, the closed-phase weights and residual scratch.
+    frame_u: Vec<f64>,
+    cp_weights: Vec<f64>,
+    cp_residual: Vec<f64>,
+    cp_saved: Vec<f64>,
     frame_p: Vec<f64>,
     pitch_scratch: Vec<PitchCandidate>,
     states: StateTable,
@@ -112,6 +117,8 @@ pub(crate) struct Engine {
     /// Part of the formant window that weighted LP uses (see [`weighted_range`]).
     weighted_range: (usize, usize),
     skip_penalty: Vec<f64>,
+    /// F0 of the current frame for the fallback's closed-phase fit.
+    cp_f0: f64,
 }
 
 impl Engine {
@@ -156,6 +163,7 @@ impl Engine {
             prev_log_frequencies: Vec::new(),
             weighting_samples: (formant.energy_weighting_ms * 1e-3 * fs).round() as usize,
             skip_penalty: Vec::new(),
+            cp_f0: 0.0,
             fs,
             n_frames,
             t0,
@@ -178,6 +186,10 @@ impl Engine {
             last_raw: 0.0,
             next_frame: 0,
             frame_f: vec![0.0; n],
+            frame_u: vec![0.0; n],
+            cp_weights: Vec::new(),
+            cp_residual: Vec::new(),
+            cp_saved: Vec::new(),
             frame_p: vec![0.0; np],
             pitch_scratch: Vec::new(),
             states: StateTable::with_max(MAX_CANDIDATES),
@@ -308,10 +320,13 @@ impl Engine {
         // Formant candidates.
         let start = self.window_start(i, self.formant_window.len());
         Self::copy_window(&self.emphasised, self.buf_start, start, &mut self.frame_f);
+        if self.fs_settings.closed_phase_fraction > 0.0 {
+            self.frame_u.copy_from_slice(&self.frame_f);
+        }
         for (x, w) in self.frame_f.iter_mut().zip(self.formant_window.iter()) {
             *x *= w;
         }
-        let ok = self.fit_lpc(self.order, clear_f0.is_some());
+        let ok = self.fit_lpc(self.order, clear_f0);
         if ok {
             if let (Some(f0), true) = (clear_f0, self.fs_settings.dap_iterations > 0) {
                 self.harmonic_peaks(f0);
@@ -332,7 +347,8 @@ impl Engine {
             p.candidates.clear();
         }
         // F1 and F2 merged into one pole pair (close back vowels): try a higher order.
-        if clear_f0.is_some() && self.merged_pair_suspected(&p.candidates) {
+        if let (Some(f0), true) = (clear_f0, self.merged_pair_suspected(&p.candidates)) {
+            self.cp_f0 = f0;
             self.split_merged_pair(&mut p.candidates);
         }
         // Keep candidate counts bounded (state count grows combinatorially).
@@ -344,18 +360,93 @@ impl Engine {
     }
 
     /// Fit the predictor of `order` to the current formant frame: energy-weighted LP on
-    /// voiced frames (if enabled), Burg otherwise.
-    fn fit_lpc(&mut self, order: usize, voiced: bool) -> bool {
-        if voiced && self.weighting_samples > 0 {
-            let (lo, hi) = self.weighted_range;
-            weighted_lpc(
-                &self.frame_f[lo..hi],
-                order,
-                self.weighting_samples,
-                &mut self.lpc,
-            )
-        } else {
-            burg(&self.frame_f, order, &mut self.lpc)
+    /// voiced frames (`f0` given; if enabled), then closed-phase LP if enabled; Burg otherwise.
+    fn fit_lpc(&mut self, order: usize, f0: Option<f64>) -> bool {
+        let Some(f0) = f0.filter(|_| self.weighting_samples > 0) else {
+            return burg(&self.frame_f, order, &mut self.lpc);
+        };
+        let (lo, hi) = self.weighted_range;
+        let ok = weighted_lpc(
+            &self.frame_f[lo..hi],
+            order,
+            self.weighting_samples,
+            &mut self.lpc,
+        );
+        if ok && self.fs_settings.closed_phase_fraction > 0.0 {
+            self.closed_phase_refit(order, f0);
+        }
+        ok
+    }
+
+    /// Closed-phase refit (see [`FormantSettings::closed_phase_fraction`]): glottal closures
+    /// from the residual of the current predictor, then [`masked_lpc`] on the unwindowed
+    /// frame with the window as weight inside the closed phases. Keeps the current predictor
+    /// when too few samples are selected or the system is singular.
+    fn closed_phase_refit(&mut self, order: usize, f0: f64) {
+        let (lo, hi) = self.weighted_range;
+        self.cp_saved.clear();
+        self.cp_saved.extend_from_slice(self.lpc.coefficients());
+        let a = &self.cp_saved;
+        let x = &self.frame_f[lo..hi];
+        let w = &self.formant_window[lo..hi];
+        let n = x.len();
+        if n <= 2 * order {
+            return;
+        }
+        // Residual normalised by the window, so closures at the edges compete fairly.
+        self.cp_residual.clear();
+        self.cp_residual.resize(n, 0.0);
+        for t in order..n {
+            let mut e = x[t];
+            for (k, ak) in a.iter().enumerate().skip(1) {
+                e += ak * x[t - k];
+            }
+            self.cp_residual[t] = (e / w[t].max(1e-3)).abs();
+        }
+        let period = self.fs / f0;
+        // Closures: residual peaks at least 0.7 period apart, strongest first, each at
+        // least a fifth of the strongest.
+        let mut by_size: Vec<usize> = (order..n).collect();
+        by_size.sort_by(|&i, &j| self.cp_residual[j].total_cmp(&self.cp_residual[i]));
+        let top = by_size.first().map_or(0.0, |&i| self.cp_residual[i]);
+        let mut gcis: Vec<usize> = Vec::new();
+        for &i in &by_size {
+            if self.cp_residual[i] < 0.2 * top {
+                break;
+            }
+            if gcis
+                .iter()
+                .all(|&g| (g as f64 - i as f64).abs() > 0.7 * period)
+            {
+                gcis.push(i);
+            }
+        }
+        let delay = (self.fs_settings.closed_phase_delay_ms * 1e-3 * self.fs).round() as usize;
+        let length = (self.fs_settings.closed_phase_fraction * period).round() as usize;
+        self.cp_weights.clear();
+        self.cp_weights.resize(n, 0.0);
+        let mut count = 0;
+        for &g in &gcis {
+            for t in (g + delay)..(g + delay + length).min(n) {
+                if t >= order {
+                    self.cp_weights[t] = w[t];
+                    count += 1;
+                }
+            }
+        }
+        if count < 4 * order {
+            return;
+        }
+        if !masked_lpc(
+            &self.frame_u[lo..hi],
+            order,
+            &self.cp_weights,
+            &mut self.lpc,
+        ) {
+            // Restore the energy-weighted predictor.
+            let saved = std::mem::take(&mut self.cp_saved);
+            self.lpc.set_coefficients(&saved);
+            self.cp_saved = saved;
         }
     }
 
@@ -404,7 +495,7 @@ impl Engine {
     /// (the merged pair split), else the original ones.
     fn split_merged_pair(&mut self, candidates: &mut Vec<Candidate>) {
         let order = self.order + self.fs_settings.fallback_order_increase;
-        if !self.fit_lpc(order, true) {
+        if !self.fit_lpc(order, Some(self.cp_f0)) {
             return;
         }
         if self.fs_settings.dap_iterations > 0 {

@@ -79,8 +79,34 @@ pub struct FormantSettings {
     /// `2 * num_formants`; at most 2.
     #[serde(default = "default_extra_lpc_order")]
     pub extra_lpc_order: usize,
+    /// Closed-phase analysis on voiced frames (clear F0, energy weighting enabled): the
+    /// glottal closures are located as the peaks of the energy-weighted predictor's residual
+    /// (one per F0 period), and the predictor is fitted again by the covariance method on the
+    /// samples from `closed_phase_delay_ms` after each closure to this fraction of the period
+    /// later ([`super::lpc::masked_lpc`]), where the signal is the free response of the tract.
+    /// Default 0.3: on speech from vtinv's own tract (four generated sequences, not the round
+    /// trip's) F1 mean |error| 4.3 -> 1.6 % and bias -3.9 -> -0.4 % (the energy-weighted fit
+    /// still snaps F1 to a harmonic), F2-F4 0.7-1.2 -> 0.5-0.9 %; the synthetic and
+    /// area-function vowels of the tests improve as much. On real speech (arctic_a0007) the
+    /// F1 track is 2-5 % lower in steady vowels (the closed-glottis F1, which is what the
+    /// codebook's transfer function models) and less smooth at transitions (90th percentile
+    /// of the frame-to-frame F1 change 17 -> 27 %). 0 disables (energy-weighted LP only).
+    #[serde(default = "default_closed_phase_fraction")]
+    pub closed_phase_fraction: f64,
+    /// Start of each closed-phase interval after the closure (ms): skips the excitation
+    /// itself, smeared over a few samples by the resampling filters. Default 0.4.
+    #[serde(default = "default_closed_phase_delay_ms")]
+    pub closed_phase_delay_ms: f64,
     /// Tracker costs and reference values.
     pub tracker: TrackerSettings,
+}
+
+fn default_closed_phase_fraction() -> f64 {
+    0.3
+}
+
+fn default_closed_phase_delay_ms() -> f64 {
+    0.4
 }
 
 fn default_energy_weighting_ms() -> f64 {
@@ -108,6 +134,8 @@ impl Default for FormantSettings {
             energy_weighting_ms: default_energy_weighting_ms(),
             fallback_order_increase: default_fallback_order_increase(),
             extra_lpc_order: default_extra_lpc_order(),
+            closed_phase_fraction: default_closed_phase_fraction(),
+            closed_phase_delay_ms: default_closed_phase_delay_ms(),
             tracker: TrackerSettings::default(),
         }
     }

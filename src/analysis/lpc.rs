@@ -55,6 +55,12 @@ impl LpcWorkspace {
     pub fn coefficients(&self) -> &[f64] {
         &self.coefficients
     }
+
+    /// Replace the coefficients (e.g. restore a predictor after a failed refit).
+    pub fn set_coefficients(&mut self, a: &[f64]) {
+        self.coefficients.clear();
+        self.coefficients.extend_from_slice(a);
+    }
 }
 
 /// Burg's method: fit an all-pole model of `order` to `x` (already windowed). Returns `false`
@@ -169,6 +175,32 @@ pub fn weighted_lpc(x: &[f64], order: usize, m: usize, ws: &mut LpcWorkspace) ->
     r.clear();
     r.resize(q * q, 0.0);
     let ok = weighted_solve(x, p, start, len, &mut r, ws);
+    ws.covariance = r;
+    ok
+}
+
+/// Covariance-method linear prediction with given per-sample weights: minimises
+/// `Σ_t weights[t] e[t]²` over `t` in `order..x.len()` (`weights[t]` for `t < order` is
+/// ignored). With weights that select the closed glottal phases this is closed-phase
+/// covariance analysis (Wong, Markel & Gray 1979): there the signal is the free response of
+/// the tract, so the predictor's poles are the tract's resonances without the pull towards
+/// the harmonics. Returns `false` on a singular system, like [`weighted_lpc`].
+pub fn masked_lpc(x: &[f64], order: usize, weights: &[f64], ws: &mut LpcWorkspace) -> bool {
+    let n = x.len();
+    let p = order;
+    ws.coefficients.clear();
+    ws.coefficients.resize(p + 1, 0.0);
+    ws.coefficients[0] = 1.0;
+    if p == 0 || p > WLP_MAX_ORDER || n <= 2 * p || weights.len() != n {
+        return false;
+    }
+    ws.weights.clear();
+    ws.weights.extend_from_slice(&weights[p..]);
+    let q = p + 1;
+    let mut r = std::mem::take(&mut ws.covariance);
+    r.clear();
+    r.resize(q * q, 0.0);
+    let ok = weighted_solve(x, p, p, n - p, &mut r, ws);
     ws.covariance = r;
     ok
 }
@@ -648,6 +680,50 @@ mod tests {
         // Degenerate input is refused, not turned into NaNs.
         assert!(!weighted_lpc(&[0.0; 500], 4, 25, &mut ws));
         assert!(!weighted_lpc(&frame[..20], 4, 25, &mut ws));
+    }
+
+    #[test]
+    fn masked_lp_on_free_decays_is_exact() {
+        // Two resonances excited every 80 samples by a pulse smeared over 20 samples: the
+        // fit on the samples between the end of each pulse and the next one (the free
+        // decays) recovers the poles; a fit over all samples is pulled off by the pulses.
+        let fs = 10_000.0;
+        let n = 1200;
+        let mut x: Vec<f64> = (0..n)
+            .map(|i| {
+                let k = i % 80;
+                if k < 20 {
+                    (std::f64::consts::PI * k as f64 / 20.0).sin()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let mut y = vec![0.0; n];
+        for (f, bw) in [(500.0f64, 60.0f64), (1500.0, 90.0)] {
+            let r = (-std::f64::consts::PI * bw / fs).exp();
+            let c1 = 2.0 * r * (2.0 * std::f64::consts::PI * f / fs).cos();
+            let c2 = -r * r;
+            for i in 0..n {
+                let y1 = if i >= 1 { y[i - 1] } else { 0.0 };
+                let y2 = if i >= 2 { y[i - 2] } else { 0.0 };
+                y[i] = x[i] + c1 * y1 + c2 * y2;
+            }
+            x.copy_from_slice(&y);
+        }
+        let weights: Vec<f64> = (0..n)
+            .map(|i| if i >= 400 && i % 80 >= 21 { 1.0 } else { 0.0 })
+            .collect();
+        let mut ws = LpcWorkspace::new(4);
+        assert!(masked_lpc(&x, 4, &weights, &mut ws));
+        let mut c = Vec::new();
+        lpc_roots(&mut ws, fs, 50.0, 4950.0, &mut c);
+        assert_eq!(c.len(), 2, "{c:?}");
+        assert!((c[0].frequency_hz - 500.0).abs() < 0.5, "{c:?}");
+        assert!((c[1].frequency_hz - 1500.0).abs() < 0.5, "{c:?}");
+        assert!((c[0].bandwidth_hz - 60.0).abs() < 1.0, "{c:?}");
+        // No weight: a singular system, refused.
+        assert!(!masked_lpc(&x, 4, &vec![0.0; n], &mut ws));
     }
 
     #[test]

@@ -17,7 +17,9 @@
 //!   "window length" `L` = 25 ms is the effective length), LPC of order
 //!   `2 * num_formants + extra_lpc_order` (11 by default: five formants and one real pole for
 //!   the spectral tilt; on voiced frames short-time-energy weighted LP, which leans on the
-//!   closed glottal phases, [`lpc::weighted_lpc`]; Burg as Praat on the others), roots of the predictor
+//!   closed glottal phases, [`lpc::weighted_lpc`], refitted on the closed phases alone
+//!   (glottal closures from its residual, [`lpc::masked_lpc`]); Burg as Praat on the
+//!   others), roots of the predictor
 //!   polynomial (Laguerre + polishing), candidates in `(50, max_formant - 50)` Hz; a voiced
 //!   frame whose candidates look like F1 and F2 merged into one pole pair is analysed again
 //!   at an order 2 higher; then the F1-F4 Viterbi tracker of [`formant`].
@@ -221,6 +223,20 @@ impl AnalysisSettings {
             return bad(format!(
                 "energy weighting {} ms: must be in [0, 20] ms",
                 f.energy_weighting_ms
+            ));
+        }
+        if !(f.closed_phase_fraction.is_finite() && (0.0..=0.9).contains(&f.closed_phase_fraction))
+        {
+            return bad(format!(
+                "closed-phase fraction {}: must be in [0, 0.9]",
+                f.closed_phase_fraction
+            ));
+        }
+        if !(f.closed_phase_delay_ms.is_finite() && (0.0..=5.0).contains(&f.closed_phase_delay_ms))
+        {
+            return bad(format!(
+                "closed-phase delay {} ms: must be in [0, 5] ms",
+                f.closed_phase_delay_ms
             ));
         }
         if f.extra_lpc_order > 2 {
