@@ -29,7 +29,8 @@
 /// Number of formant tracks reported (F1..F4).
 pub const TRACKS: usize = 4;
 
-/// Settings of the formant analysis ("To Formant (burg)" + "Track"). Defaults are Praat's.
+/// Settings of the formant analysis ("To Formant (burg)" + "Track"). Defaults are Praat's
+/// except where a field says otherwise.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FormantSettings {
     /// Maximum formant (Hz): the signal is resampled to `2 * max_formant_hz` (rounded to an
@@ -69,8 +70,43 @@ pub struct FormantSettings {
     /// Default 2.
     #[serde(default = "default_fallback_order_increase")]
     pub fallback_order_increase: usize,
+    /// LPC order beyond `2 * num_formants`: 1 leaves the predictor one real pole for the
+    /// spectral tilt (glottal source and lip radiation), like Praat's "5.5 formants", so that
+    /// no formant pole pair is spent on it. Default 1: on speech from vtinv's own 17-19 cm
+    /// tract (five resonances below 5000 Hz) order 10 merged F2 and F3 or lost F3 on rounded
+    /// vowels and read F2/F3/F4 +3/+6/+2 % high on average; order 11 leaves them within
+    /// ±0.5 % (scratch measurement on four generated sequences). 0 gives Praat's order
+    /// `2 * num_formants`; at most 2.
+    #[serde(default = "default_extra_lpc_order")]
+    pub extra_lpc_order: usize,
+    /// Closed-phase analysis on voiced frames (clear F0, energy weighting enabled): the
+    /// glottal closures are located as the peaks of the energy-weighted predictor's residual
+    /// (one per F0 period), and the predictor is fitted again by the covariance method on the
+    /// samples from `closed_phase_delay_ms` after each closure to this fraction of the period
+    /// later ([`super::lpc::masked_lpc`]), where the signal is the free response of the tract.
+    /// Default 0.3: on speech from vtinv's own tract (four generated sequences, not the round
+    /// trip's) F1 mean |error| 4.3 -> 1.6 % and bias -3.9 -> -0.4 % (the energy-weighted fit
+    /// still snaps F1 to a harmonic), F2-F4 0.7-1.2 -> 0.5-0.9 %; the synthetic and
+    /// area-function vowels of the tests improve as much. On real speech (arctic_a0007) the
+    /// F1 track is 2-5 % lower in steady vowels (the closed-glottis F1, which is what the
+    /// codebook's transfer function models) and less smooth at transitions (90th percentile
+    /// of the frame-to-frame F1 change 17 -> 27 %). 0 disables (energy-weighted LP only).
+    #[serde(default = "default_closed_phase_fraction")]
+    pub closed_phase_fraction: f64,
+    /// Start of each closed-phase interval after the closure (ms): skips the excitation
+    /// itself, smeared over a few samples by the resampling filters. Default 0.4.
+    #[serde(default = "default_closed_phase_delay_ms")]
+    pub closed_phase_delay_ms: f64,
     /// Tracker costs and reference values.
     pub tracker: TrackerSettings,
+}
+
+fn default_closed_phase_fraction() -> f64 {
+    0.3
+}
+
+fn default_closed_phase_delay_ms() -> f64 {
+    0.4
 }
 
 fn default_energy_weighting_ms() -> f64 {
@@ -79,6 +115,10 @@ fn default_energy_weighting_ms() -> f64 {
 
 fn default_fallback_order_increase() -> usize {
     2
+}
+
+fn default_extra_lpc_order() -> usize {
+    1
 }
 
 impl Default for FormantSettings {
@@ -93,15 +133,18 @@ impl Default for FormantSettings {
             dap_iterations: 0,
             energy_weighting_ms: default_energy_weighting_ms(),
             fallback_order_increase: default_fallback_order_increase(),
+            extra_lpc_order: default_extra_lpc_order(),
+            closed_phase_fraction: default_closed_phase_fraction(),
+            closed_phase_delay_ms: default_closed_phase_delay_ms(),
             tracker: TrackerSettings::default(),
         }
     }
 }
 
 impl FormantSettings {
-    /// LPC order (`2 * num_formants`).
+    /// LPC order (`2 * num_formants + extra_lpc_order`).
     pub fn lpc_order(&self) -> usize {
-        2 * self.num_formants
+        2 * self.num_formants + self.extra_lpc_order
     }
 
     /// Reference frequencies actually used: [`TrackerSettings::reference_hz`] if given,
