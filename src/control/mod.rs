@@ -29,8 +29,13 @@
 //!   point's synergy: the hold is solved again with them (by their coupling to the tongue
 //!   point), the tongue's feedback acts through them too when the recruited hold reaches
 //!   the target, and the jaw itself aims at its place in the hold through its own feedback
-//!   (which damps the light jaw). At a target still unreachable the jaw is held at its
-//!   place by its own feedback alone: the tongue's error driving the fast jaw made it ring.
+//!   (which damps the light jaw). The jaw works on a slower time scale than the tongue:
+//!   the tongue's error reaches the jaw's muscles low-passed and at a reduced share
+//!   ([`ControllerSettings::recruited_jaw_share`]), and the jaw's own feedback is reduced
+//!   too ([`ControllerSettings::carried_jaw_share`]); at full, unfiltered gains the jaw and
+//!   the tongue locked into a 12 Hz limit cycle at reachable forward-up targets. At a
+//!   target still unreachable the jaw is held at its place by its own feedback alone: the
+//!   tongue's error driving the fast jaw made it ring.
 //!   A target the tongue reaches alone keeps the tongue's muscles only, and a jaw with its
 //!   own target keeps its muscles for itself (the phones of the speaker's table all set the
 //!   jaw).
@@ -85,6 +90,27 @@ pub struct ControllerSettings {
     pub activation_time_constant_s: f64,
     /// Time step of the simulation (s).
     pub step_s: f64,
+    /// Recruited jaw, slow path: the tongue point's articulatory vector drives the recruited
+    /// jaw's muscles low-passed (see `recruited_jaw_time_constant_s`) and scaled by this
+    /// share of the drive of the tongue's own muscles. With the full, unfiltered drive (1)
+    /// the light jaw and the tongue it carries lock into a 12 Hz limit cycle at the
+    /// reachable 1 cm targets forward-up and down-forward (10-20 and 315 deg: 1-4 mm of
+    /// motion in the last 100 ms of 1.5 s); 0.3 low-passed at 0.1 s leaves them settled
+    /// (under 0.1 mm) and still helps the slow approach (315 deg: 2.7 mm left at 300 ms
+    /// without it, 1.9 mm with it).
+    pub recruited_jaw_share: f64,
+    /// Time constant (s) of the low-pass filter on the tongue's articulatory vector that
+    /// drives the recruited jaw: the jaw follows the tongue's slow error only, well below
+    /// the 12 Hz of the tongue-jaw loop (0.03 s still rings at 20 deg).
+    pub recruited_jaw_time_constant_s: f64,
+    /// Share of the free jaw's own feedback (towards its place in a recruited hold) relative
+    /// to a targeted point's. The hold puts the jaw at its place; the feedback only trims
+    /// it. At full share (1) the jaw's velocity feedback saturates its muscles on the
+    /// tongue's reaction forces and rings with the tongue (4 mm at 20 deg, the same limit
+    /// cycle as the tongue's own feedback driving the jaw); with none (0) the jaw's own
+    /// slow (5 Hz) ringing after a step is barely damped (0.28 mm of motion in the last
+    /// 100 ms of 1.5 s at the 1 cm 20 deg target, 0.03 mm at 0.3).
+    pub carried_jaw_share: f64,
     /// The hold (feed-forward) solver; `hold.refinements = 0` gives the linear workspace
     /// hold only, with no static solves.
     pub hold: HoldSettings,
@@ -99,6 +125,9 @@ impl Default for ControllerSettings {
             activation_time_constant_s: 0.01,
             anticipation_s: 0.04,
             step_s: 0.002,
+            recruited_jaw_share: 0.3,
+            recruited_jaw_time_constant_s: 0.1,
+            carried_jaw_share: 0.3,
             hold: HoldSettings::default(),
         }
     }
@@ -110,6 +139,9 @@ pub struct Controller {
     pub settings: ControllerSettings,
     /// Integral shift of each control point's aim (cm).
     integral: Vec<[f64; 2]>,
+    /// Low-passed articulatory vector of each control point, which drives the recruited
+    /// jaw (cm); restarts from the first vector when the hold changes.
+    slow_error: Vec<Option<[f64; 2]>>,
     activation: Vec<f64>,
     previous_positions: Option<Vec<[f64; 2]>>,
     hold: Option<Hold>,
@@ -120,6 +152,7 @@ impl Controller {
         Controller {
             settings,
             integral: Vec::new(),
+            slow_error: Vec::new(),
             activation: vec![0.0; n_muscles],
             previous_positions: None,
             hold: None,
@@ -132,6 +165,7 @@ impl Controller {
     pub fn set_hold(&mut self, hold: Option<Hold>) {
         self.hold = hold;
         self.integral.clear();
+        self.slow_error.clear();
     }
 
     /// Activations for the next step, from the current control-point positions and targets.
@@ -148,6 +182,14 @@ impl Controller {
         let lead = s.anticipation_s / h;
         let previous = self.previous_positions.replace(positions.to_vec());
         self.integral.resize(targets.len(), [0.0; 2]);
+        self.slow_error.resize(targets.len(), None);
+        let jaw_muscles = ControlPoint::Jaw.muscles();
+        let is_jaw_muscle = |i: usize| {
+            workspace
+                .muscles
+                .get(i)
+                .is_some_and(|m| jaw_muscles.contains(&m.as_str()))
+        };
         let mut projection = vec![0.0; n];
         let mut driven = vec![false; n];
         for (c, target) in targets.iter().enumerate() {
@@ -164,9 +206,11 @@ impl Controller {
             // the boundary of its reachable set, and a tongue error driving the light, fast
             // jaw (the tongue lags it) makes the jaw ring (DIG or TEp saturated, 4 mm of
             // motion 1 s after a 1 cm back target); there the jaw is held at its place in
-            // the hold by its own feedback alone.
+            // the hold by its own feedback alone. (The jaw's own point never drives through
+            // the tongue's path.)
             let via_jaw = hold
-                .is_some_and(|hd| hd.jaw_recruited && hd.residual_cm <= s.hold.jaw_recruitment_cm);
+                .is_some_and(|hd| hd.jaw_recruited && hd.residual_cm <= s.hold.jaw_recruitment_cm)
+                && workspace.points.get(c) != Some(&ControlPoint::Jaw);
             let vectors = workspace.synergy(c, via_jaw);
             let Some(aim) = hold
                 .and_then(|hd| hd.reached.get(c).copied().flatten())
@@ -192,6 +236,16 @@ impl Controller {
                 aim[0] + offset[0] - p[0] - lead * vx,
                 aim[1] + offset[1] - p[1] - lead * vy,
             ];
+            // The free jaw aimed at its place in a recruited hold (it has no target of its
+            // own).
+            let carried = target.is_none();
+            let slow = {
+                let a = (h / s.recruited_jaw_time_constant_s.max(h)).min(1.0);
+                let e = self.slow_error[c].get_or_insert(d);
+                e[0] += a * (d[0] - e[0]);
+                e[1] += a * (d[1] - e[1]);
+                *e
+            };
             // The feedback acts through the hold's synergy: each muscle's projection is
             // weighted by its share of the hold (its hold over the hold's strongest muscle;
             // 0 for muscles the hold leaves off), so a minor muscle whose fast response
@@ -220,7 +274,17 @@ impl Controller {
                 if hold.is_some_and(|hd| hd.activations.get(i).is_some_and(|&a| a >= 1.0)) {
                     continue;
                 }
-                projection[i] += w * (d[0] * v[0] + d[1] * v[1]) / norm2;
+                // Two time scales: the tongue's own muscles follow its articulatory vector; the
+                // recruited jaw's muscles follow it low-passed and at a share, and the free
+                // jaw's own feedback acts at a share (see the settings).
+                let (e, share) = if via_jaw && is_jaw_muscle(i) {
+                    (slow, s.recruited_jaw_share)
+                } else if carried {
+                    (d, s.carried_jaw_share)
+                } else {
+                    (d, 1.0)
+                };
+                projection[i] += share * w * (e[0] * v[0] + e[1] * v[1]) / norm2;
             }
         }
         // Hold plus proportional drive; a negative projection only relaxes the muscle.
