@@ -241,20 +241,51 @@ fn reachable_targets_are_reached_within_a_millimetre_in_300_ms() {
     // within reach of the tongue's own muscles (the nearest, 5 deg, leaves 0.59 mm; see
     // the sweep below), so every 1 cm case recruits the jaw.
     use ControlPoint::{Jaw, TongueDorsum, TongueTip};
-    // (label, point, distance from rest (cm), direction (deg), recruits the jaw)
+    // (label, point, distance from rest (cm), direction (deg), recruits the jaw, stays
+    // within the tolerance from 300 to 400 ms). The jaw's step and the 1 cm forward-up
+    // target ring out of the tolerance again (1.15 and 1.16 mm at most from 300 to 400 ms,
+    // the jaw's slow mode) and are held to the 300 ms criterion only.
     let cases = [
-        ("dorsum 8 mm forward", TongueDorsum, 0.8, 0.0, false),
-        ("dorsum 5 mm up-forward", TongueDorsum, 0.5, 30.0, false),
-        ("dorsum 6 mm down-back", TongueDorsum, 0.6, 240.0, false),
-        ("dorsum 6 mm down", TongueDorsum, 0.6, 270.0, false),
-        ("tip 4 mm down-forward", TongueTip, 0.4, 300.0, false),
-        ("jaw 10 mm down", Jaw, 1.0, 250.0, false),
-        ("jaw 5 mm up", Jaw, 0.5, 80.0, false),
-        ("dorsum 1 cm forward-up", TongueDorsum, 1.0, 20.0, true),
-        ("dorsum 1 cm up-forward", TongueDorsum, 1.0, 25.0, true),
+        ("dorsum 8 mm forward", TongueDorsum, 0.8, 0.0, false, true),
+        (
+            "dorsum 5 mm up-forward",
+            TongueDorsum,
+            0.5,
+            30.0,
+            false,
+            true,
+        ),
+        (
+            "dorsum 6 mm down-back",
+            TongueDorsum,
+            0.6,
+            240.0,
+            false,
+            true,
+        ),
+        ("dorsum 6 mm down", TongueDorsum, 0.6, 270.0, false, true),
+        ("tip 4 mm down-forward", TongueTip, 0.4, 300.0, false, true),
+        ("jaw 10 mm down", Jaw, 1.0, 250.0, false, false),
+        ("jaw 5 mm up", Jaw, 0.5, 80.0, false, true),
+        (
+            "dorsum 1 cm forward-up",
+            TongueDorsum,
+            1.0,
+            20.0,
+            true,
+            false,
+        ),
+        (
+            "dorsum 1 cm up-forward",
+            TongueDorsum,
+            1.0,
+            25.0,
+            true,
+            true,
+        ),
     ];
     let mut failures = Vec::new();
-    for (label, point, r, deg, recruits_jaw) in cases {
+    for (label, point, r, deg, recruits_jaw, stays) in cases {
         let target = polar(rest(point), r, deg);
         let hold = hold_of(&model, &ws, point, target, false);
         assert!(
@@ -296,6 +327,12 @@ fn reachable_targets_are_reached_within_a_millimetre_in_300_ms() {
         if e(REACH_TIME_S) > REACHED_CM {
             failures.push(format!("{label}: {:.2} mm", 10.0 * e(REACH_TIME_S)));
         }
+        if stays && after > REACHED_CM {
+            failures.push(format!(
+                "{label}: {:.2} mm at most from 300 to 400 ms",
+                10.0 * after
+            ));
+        }
     }
     // Not asserted, measured for the record: directions where the controller is slower, and
     // the fastest possible forward move (GGp and GGm fully active from rest). The 1 cm
@@ -305,8 +342,9 @@ fn reachable_targets_are_reached_within_a_millimetre_in_300_ms() {
     // under the full-gain tongue-to-jaw feedback, which put the jaw and tongue into a
     // limit cycle at 10-20 and 315 deg. With the jaw on the slower time scale that settles
     // them it is 1.7 mm at 300 ms (GGm saturated from 20 ms on, the tongue creeps forward)
-    // and ends 0.3 mm from the target; it is measured only, and the 20 and 25 deg 1 cm
-    // targets are asserted above instead.
+    // and ends 0.24 mm from the target (settled, asserted in the sweep); it is measured
+    // here only, and the 20 and 25 deg 1 cm targets (0.69 and 0.57 mm at 300 ms) are
+    // asserted above instead.
     for (label, target) in [
         ("dorsum 6 mm back-down", polar(d, 0.6, 225.0)),
         ("dorsum 6 mm down-forward", polar(d, 0.6, 315.0)),
@@ -345,7 +383,7 @@ fn reachable_targets_are_reached_within_a_millimetre_in_300_ms() {
     );
     assert!(
         failures.is_empty(),
-        "not within 1 mm at 300 ms: {failures:?}"
+        "not within 1 mm at 300 ms (or not staying): {failures:?}"
     );
 }
 

@@ -93,23 +93,23 @@ pub struct ControllerSettings {
     /// Recruited jaw, slow path: the tongue point's articulatory vector drives the recruited
     /// jaw's muscles low-passed (see `recruited_jaw_time_constant_s`) and scaled by this
     /// share of the drive of the tongue's own muscles. With the full, unfiltered drive (1)
-    /// the light jaw and the tongue it carries lock into a 12 Hz limit cycle at the
-    /// reachable 1 cm targets forward-up and down-forward (10-20 and 315 deg: 1-4 mm of
-    /// motion in the last 100 ms of 1.5 s); 0.3 low-passed at 0.1 s leaves them settled
-    /// (under 0.1 mm) and still helps the slow approach (315 deg: 2.7 mm left at 300 ms
-    /// without it, 1.9 mm with it).
+    /// the light jaw and the tongue it carries lock into a ~12 Hz limit cycle at the
+    /// reachable 1 cm targets forward-up and down-forward (10-35 and 315 deg: 1-5 mm of
+    /// motion in the last 100 ms of 1.5 s); 0.2 low-passed at 0.2 s leaves them settled
+    /// (under 0.1 mm) and still speeds the slow approach (1 cm at 315 deg: 3.0 mm left at
+    /// 300 ms without it, 1.9 mm with it; 350 deg: 2.3 and 1.7 mm).
     pub recruited_jaw_share: f64,
     /// Time constant (s) of the low-pass filter on the tongue's articulatory vector that
     /// drives the recruited jaw: the jaw follows the tongue's slow error only, well below
-    /// the 12 Hz of the tongue-jaw loop (0.03 s still rings at 20 deg).
+    /// the frequency of the tongue-jaw loop (0.03 s still rings, 4.6 mm at 25 deg).
     pub recruited_jaw_time_constant_s: f64,
     /// Share of the free jaw's own feedback (towards its place in a recruited hold) relative
     /// to a targeted point's. The hold puts the jaw at its place; the feedback only trims
-    /// it. At full share (1) the jaw's velocity feedback saturates its muscles on the
-    /// tongue's reaction forces and rings with the tongue (4 mm at 20 deg, the same limit
-    /// cycle as the tongue's own feedback driving the jaw); with none (0) the jaw's own
-    /// slow (5 Hz) ringing after a step is barely damped (0.28 mm of motion in the last
-    /// 100 ms of 1.5 s at the 1 cm 20 deg target, 0.03 mm at 0.3).
+    /// and damps it. At full share (1) the jaw's velocity feedback saturates its muscles on
+    /// the tongue's reaction forces and rings with the tongue (3-4 mm of motion at 15-25
+    /// deg, the same limit cycle as the tongue's feedback driving the jaw); with none (0)
+    /// the jaw's own slow ringing after a step goes undamped longer (1 cm at 25 deg: 1.3 mm
+    /// left at 300 ms, 0.6 mm at 0.2).
     pub carried_jaw_share: f64,
     /// The hold (feed-forward) solver; `hold.refinements = 0` gives the linear workspace
     /// hold only, with no static solves.
@@ -125,9 +125,9 @@ impl Default for ControllerSettings {
             activation_time_constant_s: 0.01,
             anticipation_s: 0.04,
             step_s: 0.002,
-            recruited_jaw_share: 0.3,
-            recruited_jaw_time_constant_s: 0.1,
-            carried_jaw_share: 0.3,
+            recruited_jaw_share: 0.2,
+            recruited_jaw_time_constant_s: 0.2,
+            carried_jaw_share: 0.2,
             hold: HoldSettings::default(),
         }
     }
