@@ -25,30 +25,28 @@ const TARGET_F3_ERROR: f64 = 0.02;
 /// with the defaults (LPC order 11 and the closed-phase refit; order 11 without the refit:
 /// 2.13 %, 1.39 %, 0.75 %; order 10: 2.55 %, 1.42 %, 0.82 %; before energy-weighted LP and
 /// the /u/ tracker fixes: 6.80 %, 1.88 %, 1.21 %). All three
-/// meet the issue 4 targets. The largest per-vowel F1 errors are still harmonic attraction
-/// (Story /I/ F1 437 Hz tracked at 397 Hz, F0 190 Hz; Fant o 563 Hz at 511 Hz, F0 250 Hz).
+/// meet the issue 4 targets. Harmonic attraction of F1 (session 4: Story /I/ 437 Hz tracked at
+/// 397 Hz, F0 190 Hz) is gone with the closed-phase refit; the largest per-vowel F1 error left
+/// is Story /u/ at F0 250 Hz (2.93 %).
 const MAX_F1_ERROR: f64 = 0.03;
 const MAX_F2_ERROR: f64 = 0.02;
 const MAX_F3_ERROR: f64 = 0.02;
 /// The shipped set is only /a i u/ at F0 120 Hz, so its pooled F1 median is the /i/ value:
 /// 0.65 % measured with the defaults (order 11 without the closed-phase refit: 5.92 %; order
 /// 10: 6.80 %; before: 10.04 %; F1 278 Hz tracked at 256 Hz, next to the 2nd harmonic at
-/// 240 Hz). F2 and F3 use the same bounds as above.
-const MAX_SHIPPED_F1_ERROR: f64 = 0.08;
+/// 240 Hz). Bound: the issue's 3 % target since session 5 (8 % before). F2 and F3 use the same
+/// bounds as above.
+const MAX_SHIPPED_F1_ERROR: f64 = 0.03;
 /// Vowels on which the analysis layer is known to fail: their frames stay in the pooled
-/// medians above, but they are exempt from the per-vowel check. The area-function /u/-like
-/// vowels (Fant u, Story /U/ and /u/: F1 and F2 300-800 Hz and less than ~400 Hz apart),
-/// whose F1 and F2 the tracker used to merge into one LPC pole pair or shift down by one
-/// formant, now pass (skipped-candidate cost, bandwidth cost relative to the reference and
-/// merged-pair fallback in src/analysis/formant.rs and engine.rs). Left: the shipped u_fant
-/// (F0 120 Hz), F2 median 6.09 % against the 6 % per-vowel bound: on its first ~100 ms and
-/// last ~50 ms, and on a few frames in between, the weighted LP gives F1 (~260 Hz) a
-/// bandwidth of 400-600 Hz, the tracker skips it and F2 takes F3; F1 median 12.3 % (tracked
-/// ~265 Hz against 294 Hz: pulled towards the 2nd harmonic at 240 Hz).
-const KNOWN_TRACKER_FAILURES: [&str; 1] = ["u_fant"];
-/// Per-vowel median errors F1-F3 of every other vowel (measured worst: 9.25 %, 4.27 %, 1.35 %;
-/// before: 10.95 %, 4.65 %, 1.65 %).
-const MAX_VOWEL_ERROR: [f64; 3] = [0.15, 0.06, 0.03];
+/// medians above, but they are exempt from the per-vowel check. None since session 5: the
+/// shipped u_fant (F0 120 Hz) used to miss its F2 bound (6.09 % against 6 %; F1 pulled to the
+/// 2nd harmonic, 12.3 %); with LPC order 11 and the closed-phase refit it is at 0.50 / 0.80 /
+/// 0.10 % F1-F3 and is checked like every other vowel.
+const KNOWN_TRACKER_FAILURES: [&str; 0] = [];
+/// Per-vowel median errors F1-F3 of every vowel (measured worst, session 5: 2.93 % (Story /u/
+/// at F0 250 Hz), 1.34 %, 1.09 %; session 4: 9.25 %, 4.27 %, 1.35 %, with bounds 15, 6 and
+/// 3 %, tightened here to keep about twice the measured margin).
+const MAX_VOWEL_ERROR: [f64; 3] = [0.06, 0.03, 0.02];
 /// Steady synthetic vowels should be voiced on almost all frames.
 const MIN_VOICED_FRACTION: f64 = 0.8;
 
