@@ -223,16 +223,29 @@ pub fn read_track(track: &Track, cands: &[FrameCandidates], path: &[Option<usize
     out
 }
 
-fn jump_cost(problem: &Problem<'_>, a: usize, b: usize, scale: f64) -> f64 {
-    let ea = problem.codebook.entry(a);
-    let eb = problem.codebook.entry(b);
+/// The jump points of one codebook entry (as stored, f32 mm), at most [`MAX_JUMP_POINTS`].
+type JumpPoints = ([[f32; 2]; MAX_JUMP_POINTS], usize);
+const MAX_JUMP_POINTS: usize = 8;
+
+fn jump_points(problem: &Problem<'_>, e: usize) -> JumpPoints {
+    let entry = problem.codebook.entry(e);
+    let mut out = [[0.0f32; 2]; MAX_JUMP_POINTS];
+    let n = problem.jump_points.len().min(MAX_JUMP_POINTS);
+    for (o, &p) in out.iter_mut().zip(&problem.jump_points) {
+        *o = entry.point(p);
+    }
+    (out, n)
+}
+
+/// Price of the jump between two entries' gathered points: `scale` x the mean squared
+/// displacement (mm²) of the jump points.
+#[inline]
+fn jump_cost_of(a: &JumpPoints, b: &JumpPoints, scale: f64, n_points: f64) -> f64 {
     let mut s = 0.0;
-    for &p in &problem.jump_points {
-        let pa = ea.point(p);
-        let pb = eb.point(p);
+    for (pa, pb) in a.0[..a.1].iter().zip(&b.0[..b.1]) {
         s += ((pa[0] - pb[0]) as f64).powi(2) + ((pa[1] - pb[1]) as f64).powi(2);
     }
-    scale * s / problem.jump_points.len().max(1) as f64
+    scale * s / n_points
 }
 
 /// The minimum-cost path (Viterbi) over the candidates of the usable frames: one codebook
@@ -259,15 +272,24 @@ pub fn best_path(
         let scale = settings.jump_weight_per_mm2 / gap;
         let pc = &cands[prev];
         let cc = &cands[cur];
+        // The jump points of the previous frame's candidates, gathered once (the inner loop
+        // runs over every pair).
+        let prev_points: Vec<JumpPoints> = pc
+            .entries
+            .iter()
+            .map(|&e| jump_points(problem, e))
+            .collect();
+        let n_points = problem.jump_points.len().max(1) as f64;
         let (new_cost, arg): (Vec<f64>, Vec<usize>) = cc
             .entries
             .par_iter()
             .zip(&cc.costs)
             .map(|(&e, &c)| {
+                let pb = jump_points(problem, e);
                 let mut best = f64::INFINITY;
                 let mut arg = 0;
-                for (i, &pe) in pc.entries.iter().enumerate() {
-                    let v = cost[i] + jump_cost(problem, pe, e, scale);
+                for (i, pa) in prev_points.iter().enumerate() {
+                    let v = cost[i] + jump_cost_of(pa, &pb, scale, n_points);
                     // Strict '<': ties go to the earlier (nearer) candidate.
                     if v < best {
                         best = v;
