@@ -174,10 +174,20 @@ impl Linearisation {
                 x_plus[i] = p + dx[i] * (hi - map[j]);
                 x_minus[i] = p + dx[i] * (lo - map[j]);
             }
-            perturbed[j] = hi;
-            let f_plus = formants_at(forward, &x_plus, &perturbed)?;
-            perturbed[j] = lo;
-            let f_minus = formants_at(forward, &x_minus, &perturbed)?;
+            // At a bound the clamped side is the equilibrium itself (same shape, same
+            // activations): its formants are already known.
+            let f_plus = if hi == map[j] {
+                formants
+            } else {
+                perturbed[j] = hi;
+                formants_at(forward, &x_plus, &perturbed)?
+            };
+            let f_minus = if lo == map[j] {
+                formants
+            } else {
+                perturbed[j] = lo;
+                formants_at(forward, &x_minus, &perturbed)?
+            };
             let mut row = [0.0; N_FORMANTS];
             for k in 0..N_FORMANTS {
                 row[k] = (f_plus[k] - f_minus[k]) / (hi - lo);
