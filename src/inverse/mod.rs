@@ -107,6 +107,11 @@ pub struct InversionSettings {
     /// A step that leaves more than this fraction of the objective ends the frame's
     /// refinement (the model is at its limit there).
     pub stall_ratio: f64,
+    /// Do not try a step whose QP prediction leaves more than `stall_ratio` of the objective:
+    /// the frame ends without that step's static solve. Off by default: on arctic_a0007 it
+    /// saved 39 % of the refinement's static solves (463 -> 283) but raised the static F1
+    /// misfit 3.95 -> 4.09 % and moved the dynamic F1 misfit 21.4 -> 25.5 %.
+    pub skip_unpromising_steps: bool,
     /// Frames per refinement block (the unit of parallel work).
     pub block_frames: usize,
     /// Analysis-by-synthesis iterations of the dynamic re-simulation (0: static only).
@@ -141,6 +146,7 @@ impl Default for InversionSettings {
             lambda_anchor_per_mm2: 3e-4,
             objective_tolerance: 2.5e-5,
             stall_ratio: 0.9,
+            skip_unpromising_steps: false,
             block_frames: 20,
             dynamic_iterations: 1,
             formant_scale: Some(1.0),

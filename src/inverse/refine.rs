@@ -218,6 +218,9 @@ fn refine_block(
                 if step.delta.iter().all(|d| d.abs() < 1e-4) {
                     break;
                 }
+                if settings.skip_unpromising_steps && step.predicted > settings.stall_ratio * obj {
+                    break;
+                }
                 let mut trial = map.clone();
                 for (k, &i) in free.iter().enumerate() {
                     trial[i] = (map[i] + step.delta[k]).clamp(problem.lower[i], problem.upper[i]);
