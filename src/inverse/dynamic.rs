@@ -22,6 +22,8 @@ use crate::analysis::Track;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Mutex;
 
+use rayon::prelude::*;
+
 use crate::control::{
     hold_activation, ArticulationFrame, ControlPoint, Controller, ControllerSettings, Hold,
     MuscleWorkspace, PhoneTarget, TargetSequence, TimedTarget,
@@ -344,7 +346,8 @@ pub fn resimulate(
         return Ok(());
     }
     let workspace = MuscleWorkspace::for_model(model)?;
-    let controller = ControllerSettings::default();
+    let mut controller = ControllerSettings::default();
+    controller.hold.refinements = settings.dynamic_hold_refinements;
     let end_s = track.frames.last().map_or(0.0, |f| f.time_s) + 0.01;
     let mut targets: Vec<[[f64; 2]; 3]> = ins.iter().map(|i| i.points_cm).collect();
     // Times the run is read at: the target instants (corrections) and the frames (results).
@@ -373,32 +376,40 @@ pub fn resimulate(
             }
         }
     }
-    // Per-frame dynamic results at the analysis frame times.
+    // Per-frame dynamic results at the analysis frame times (in parallel; each frame's is a
+    // pure function of the run).
     let named_idx: Vec<&str> = OUTPUT_POINTS.to_vec();
+    let read_out: Vec<DynamicFrame> = inversion
+        .frames
+        .par_iter()
+        .map(|frame| -> Result<DynamicFrame, InverseError> {
+            let (x, acts) = positions_at(&run, frame.time_s);
+            let shape = forward.grid().area_function(model, &x, &acts)?;
+            let formants = if shape.closure {
+                None
+            } else {
+                area_function_of(&shape)
+                    .ok()
+                    .and_then(|af| forward.formants_of(&af))
+                    .map(|(f, _)| f)
+            };
+            let lp = lip_points(&shape.lips);
+            let mut pts = super::output::model_points_mm(model, &x);
+            pts.insert("UL".into(), lp.ul_mm);
+            pts.insert("LL".into(), lp.ll_mm);
+            pts.retain(|k, _| named_idx.contains(&k.as_str()));
+            Ok(DynamicFrame {
+                formants_model_hz: formants,
+                points_mm: pts,
+            })
+        })
+        .collect::<Result<_, _>>()?;
     let mut pairs = Vec::new();
-    for (t, frame) in inversion.frames.iter_mut().enumerate() {
-        let (x, acts) = positions_at(&run, frame.time_s);
-        let shape = forward.grid().area_function(model, &x, &acts)?;
-        let formants = if shape.closure {
-            None
-        } else {
-            area_function_of(&shape)
-                .ok()
-                .and_then(|af| forward.formants_of(&af))
-                .map(|(f, _)| f)
-        };
-        let lp = lip_points(&shape.lips);
-        let mut pts = super::output::model_points_mm(model, &x);
-        pts.insert("UL".into(), lp.ul_mm);
-        pts.insert("LL".into(), lp.ll_mm);
-        pts.retain(|k, _| named_idx.contains(&k.as_str()));
-        if let (Some(f), Some(_)) = (formants, &refined[t]) {
+    for (t, (frame, dynamic)) in inversion.frames.iter_mut().zip(read_out).enumerate() {
+        if let (Some(f), Some(_)) = (dynamic.formants_model_hz, &refined[t]) {
             pairs.push((f, frame.formants_measured_hz));
         }
-        frame.dynamic = Some(DynamicFrame {
-            formants_model_hz: formants,
-            points_mm: pts,
-        });
+        frame.dynamic = Some(dynamic);
     }
     inversion.summary.dynamic_mean_formant_error_pct =
         Some(mean_errors_pct(pairs.iter().map(|(a, b)| (a, b))));

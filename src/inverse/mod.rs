@@ -116,6 +116,14 @@ pub struct InversionSettings {
     pub block_frames: usize,
     /// Analysis-by-synthesis iterations of the dynamic re-simulation (0: static only).
     pub dynamic_iterations: usize,
+    /// Static solves that refine each hold (feed-forward activation) of the dynamic
+    /// re-simulation at most ([`crate::control::HoldSettings::refinements`]; default: the
+    /// controller's, 6). The holds are most of the stage's cost and on arctic_a0007 every
+    /// hold uses all 6. Measured with 3: the stage's CPU time 1.92 -> 1.33 s; dynamic F1-F4
+    /// misfit on arctic_a0007 21.4/21.8/15.3/6.8 -> 22.5/21.9/15.0/6.7 %; round trip
+    /// dynamic T1-T4 error a-i-a 3.70 -> 3.62 mm, e-o 4.27 -> 4.21 mm, dynamic F1 misfit
+    /// 7.5 -> 8.6 % and 5.8 -> 6.2 %. Not the default (F1 worse).
+    pub dynamic_hold_refinements: usize,
     /// Speaker normalisation: the measured formants are divided by this factor before they
     /// are matched (a uniform vocal-tract length factor: the speaker's tract is the model's
     /// divided by it). `None`: estimated per recording in [[`SCALE_RANGE`]] (see
@@ -149,6 +157,7 @@ impl Default for InversionSettings {
             skip_unpromising_steps: false,
             block_frames: 20,
             dynamic_iterations: 1,
+            dynamic_hold_refinements: crate::control::HoldSettings::default().refinements,
             formant_scale: Some(1.0),
         }
     }
@@ -199,6 +208,9 @@ impl InversionSettings {
             if !(f.is_finite() && (0.5..=2.0).contains(&f)) {
                 return bad("formant scale must be in [0.5, 2]");
             }
+        }
+        if self.dynamic_hold_refinements > 50 {
+            return bad("at most 50 hold refinements");
         }
         if self.dynamic_iterations > 20 {
             return bad("at most 20 dynamic iterations");

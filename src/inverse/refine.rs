@@ -63,7 +63,11 @@ pub fn refine_path(
     let blocks = blocks(track, path, settings.block_frames);
     let total: usize = blocks.iter().map(|b| b.len()).sum();
     let done = AtomicUsize::new(0);
-    let results: Vec<Vec<RefinedFrame>> = blocks
+    // Longest blocks first, so that the last block a worker picks up is a short one (the
+    // results are placed by frame; the order of work does not change them).
+    let mut order: Vec<&Vec<usize>> = blocks.iter().collect();
+    order.sort_by_key(|b| std::cmp::Reverse(b.len()));
+    let results: Vec<Vec<RefinedFrame>> = order
         .par_iter()
         .map(|b| {
             let r = refine_block(problem, track, path, b, settings);
