@@ -48,7 +48,8 @@ pub use hold::{hold_activation, Hold, HoldSettings};
 pub use sequence::{PhoneTarget, TargetSequence, TimedTarget};
 pub use workspace::{ControlPoint, MuscleWorkspace};
 
-use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Mutex;
 
 use crate::model::{Model, ModelError, Simulator, SimulatorSettings, V3};
 
@@ -343,6 +344,49 @@ pub fn articulate(
     settings: ControllerSettings,
     frame_every: usize,
 ) -> Result<Vec<ArticulationFrame>, ControlError> {
+    let every = frame_every.max(1);
+    run_controlled(model, workspace, sequence, settings, &|k, steps| {
+        k % every == 0 || k == steps
+    })
+}
+
+/// [`articulate`] keeping only the frames needed to interpolate the run at the times
+/// `queries` (s): for each, the last step at or before it and the next one, plus the first and
+/// the last frame. The run itself is the same, bitwise.
+pub fn articulate_at(
+    model: &Model,
+    workspace: &MuscleWorkspace,
+    sequence: &TargetSequence,
+    settings: ControllerSettings,
+    queries: &[f64],
+) -> Result<Vec<ArticulationFrame>, ControlError> {
+    let steps = (sequence.end_s() / settings.step_s).round() as usize;
+    let times: Vec<f64> = (0..=steps).map(|k| k as f64 * settings.step_s).collect();
+    let mut keep = vec![false; steps + 1];
+    keep[steps] = true;
+    for &t in queries {
+        let k = times.partition_point(|&s| s <= t);
+        keep[k.saturating_sub(1)] = true;
+        keep[k.min(steps)] = true;
+    }
+    run_controlled(model, workspace, sequence, settings, &|k, _| keep[k])
+}
+
+/// The controlled run of [`articulate`]; `keep(k, steps)` says whether step k's frame is kept
+/// (the frame at time 0 always is).
+///
+/// The holds (static solves, most of the cost) are solved while the simulation runs: every
+/// distinct target set (with its lip rounding) is queued in order of first use on the rayon
+/// pool, and the simulation takes a hold when its target is switched on, solving it itself if
+/// no worker has started it. Each hold is a pure function of its target set, so the run does
+/// not depend on the thread count or on who solved what.
+fn run_controlled(
+    model: &Model,
+    workspace: &MuscleWorkspace,
+    sequence: &TargetSequence,
+    settings: ControllerSettings,
+    keep: &(dyn Fn(usize, usize) -> bool + Sync),
+) -> Result<Vec<ArticulationFrame>, ControlError> {
     let sim_settings = SimulatorSettings {
         step_s: settings.step_s,
         ..Default::default()
@@ -350,7 +394,6 @@ pub fn articulate(
     let mut sim = Simulator::new(model, sim_settings)?;
     let mut controller = Controller::new(model.muscle_names().len(), settings);
     let steps = (sequence.end_s() / settings.step_s).round() as usize;
-    let mut frames = Vec::new();
     let points = |x: &[V3]| -> Vec<[f64; 2]> {
         workspace
             .points
@@ -361,9 +404,6 @@ pub fn articulate(
     let mut activations = vec![0.0; model.muscle_names().len()];
     let lip_muscle = model.body.muscles.iter().position(|m| m.group == "lips");
     let mut rounding = 0.0;
-    // The holds of every distinct target set (with its lip rounding) of the sequence, in
-    // order of first use, solved up front and in parallel: each is a pure function of its
-    // targets, so the result does not depend on the thread count.
     let step_time = |k: usize| k as f64 * settings.step_s;
     let mut keys: Vec<(Vec<Option<[f64; 2]>>, f64)> = Vec::new();
     for k in 1..=steps {
@@ -376,51 +416,88 @@ pub fn articulate(
             keys.push(key);
         }
     }
-    let holds: Vec<Hold> = keys
-        .par_iter()
-        .map(|(targets, r)| {
+    // Each hold is solved once, by whoever claims it first.
+    type Slot = Mutex<Option<Result<Hold, ModelError>>>;
+    let slots: Vec<Slot> = keys.iter().map(|_| Mutex::new(None)).collect();
+    let claimed: Vec<AtomicBool> = keys.iter().map(|_| AtomicBool::new(false)).collect();
+    let solve = |i: usize| {
+        if !claimed[i].swap(true, Ordering::AcqRel) {
+            let (targets, r) = &keys[i];
             let mut base = model.rest_map();
             if let Some(oo) = lip_muscle {
                 base[oo] = r.clamp(0.0, 1.0);
             }
-            hold_activation(model, workspace, targets, &base, None, &settings.hold)
-        })
-        .collect::<Result<_, _>>()?;
-    let mut current: Option<usize> = None;
-    frames.push(ArticulationFrame {
-        time_s: 0.0,
-        positions: sim.positions().to_vec(),
-        activations: activations.clone(),
-        targets: sequence.targets_at(0.0, &workspace.points),
-    });
-    for k in 1..=steps {
-        let t = step_time(k);
-        let targets = sequence.targets_at(t, &workspace.points);
-        let key = (targets, sequence.rounding_at(t));
-        let index = keys.iter().position(|k| *k == key);
-        if index != current {
-            controller.set_hold(index.and_then(|i| holds.get(i)).cloned());
-            current = index;
+            let hold = hold_activation(model, workspace, targets, &base, None, &settings.hold);
+            *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(hold);
         }
-        let targets = key.0;
-        activations = controller.activations(workspace, &points(sim.positions()), &targets);
-        // The lips are not a control point: their rounding is commanded directly, through
-        // the same activation lag as the other muscles.
-        if let Some(oo) = lip_muscle {
-            let lag = (settings.step_s / settings.activation_time_constant_s.max(settings.step_s))
+    };
+    let hold_of = |i: usize| -> Result<Hold, ControlError> {
+        solve(i);
+        loop {
+            {
+                let mut slot = slots[i].lock().unwrap_or_else(|e| e.into_inner());
+                match slot.as_ref() {
+                    Some(Ok(h)) => return Ok(h.clone()),
+                    Some(Err(_)) => {
+                        if let Some(Err(e)) = slot.take() {
+                            return Err(e.into());
+                        }
+                    }
+                    None => {}
+                }
+            }
+            // Another worker is solving it: help with the queue meanwhile.
+            if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                std::thread::yield_now();
+            }
+        }
+    };
+    rayon::scope_fifo(|scope| {
+        for i in 0..keys.len() {
+            let solve = &solve;
+            scope.spawn_fifo(move |_| solve(i));
+        }
+        let mut current: Option<usize> = None;
+        let mut frames = vec![ArticulationFrame {
+            time_s: 0.0,
+            positions: sim.positions().to_vec(),
+            activations: activations.clone(),
+            targets: sequence.targets_at(0.0, &workspace.points),
+        }];
+        for k in 1..=steps {
+            let t = step_time(k);
+            let targets = sequence.targets_at(t, &workspace.points);
+            let key = (targets, sequence.rounding_at(t));
+            let index = keys.iter().position(|k| *k == key);
+            if index != current {
+                let hold = match index {
+                    Some(i) => Some(hold_of(i)?),
+                    None => None,
+                };
+                controller.set_hold(hold);
+                current = index;
+            }
+            let targets = key.0;
+            activations = controller.activations(workspace, &points(sim.positions()), &targets);
+            // The lips are not a control point: their rounding is commanded directly, through
+            // the same activation lag as the other muscles.
+            if let Some(oo) = lip_muscle {
+                let lag = (settings.step_s
+                    / settings.activation_time_constant_s.max(settings.step_s))
                 .min(1.0);
-            rounding += lag * (sequence.rounding_at(t) - rounding);
-            activations[oo] = rounding.clamp(0.0, 1.0);
+                rounding += lag * (sequence.rounding_at(t) - rounding);
+                activations[oo] = rounding.clamp(0.0, 1.0);
+            }
+            sim.step(&activations)?;
+            if keep(k, steps) {
+                frames.push(ArticulationFrame {
+                    time_s: t,
+                    positions: sim.positions().to_vec(),
+                    activations: activations.clone(),
+                    targets,
+                });
+            }
         }
-        sim.step(&activations)?;
-        if k % frame_every.max(1) == 0 || k == steps {
-            frames.push(ArticulationFrame {
-                time_s: t,
-                positions: sim.positions().to_vec(),
-                activations: activations.clone(),
-                targets,
-            });
-        }
-    }
-    Ok(frames)
+        Ok(frames)
+    })
 }

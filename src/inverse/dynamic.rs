@@ -19,17 +19,14 @@ use super::refine::RefinedFrame;
 use super::{InverseError, InversionSettings, Problem, Progress};
 use crate::acoustics::area_function_of;
 use crate::analysis::Track;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Mutex;
-
 use rayon::prelude::*;
 
 use crate::control::{
-    hold_activation, ArticulationFrame, ControlPoint, Controller, ControllerSettings, Hold,
-    MuscleWorkspace, PhoneTarget, TargetSequence, TimedTarget,
+    articulate_at, ArticulationFrame, ControlPoint, ControllerSettings, MuscleWorkspace,
+    PhoneTarget, TargetSequence, TimedTarget,
 };
 use crate::model::lips::lip_points;
-use crate::model::{Model, Simulator, SimulatorSettings, V3};
+use crate::model::V3;
 
 /// Shortest interval between two targets (s).
 pub const MIN_TARGET_SPACING_S: f64 = 0.06;
@@ -187,149 +184,6 @@ fn positions_at(frames: &[ArticulationFrame], t: f64) -> (Vec<V3>, Vec<f64>) {
     (pos, act)
 }
 
-/// [`crate::control::articulate`] (a frame every step) with two changes that leave the run
-/// bitwise the same:
-/// - the holds (static solves, the stage's main cost) are solved while the simulation runs:
-///   every distinct target set is queued in time order on the thread pool, and the
-///   simulation takes a hold when its target is switched on, solving it itself if no worker
-///   has started it (each hold is a pure function of its target set, so the run does not
-///   depend on the thread count or on who solved what);
-/// - only the frames `positions_at` reads at the times `queries` are kept (the two steps
-///   around each query time, the first and the last).
-fn articulate_kept(
-    model: &Model,
-    workspace: &MuscleWorkspace,
-    sequence: &TargetSequence,
-    settings: ControllerSettings,
-    queries: &[f64],
-) -> Result<Vec<ArticulationFrame>, InverseError> {
-    let sim_settings = SimulatorSettings {
-        step_s: settings.step_s,
-        ..Default::default()
-    };
-    let mut sim = Simulator::new(model, sim_settings)?;
-    let mut controller = Controller::new(model.muscle_names().len(), settings);
-    let steps = (sequence.end_s() / settings.step_s).round() as usize;
-    let points = |x: &[V3]| -> Vec<[f64; 2]> {
-        workspace
-            .points
-            .iter()
-            .map(|p| p.position(model, x))
-            .collect()
-    };
-    let mut activations = vec![0.0; model.muscle_names().len()];
-    let lip_muscle = model.body.muscles.iter().position(|m| m.group == "lips");
-    let mut rounding = 0.0;
-    let step_time = |k: usize| k as f64 * settings.step_s;
-    // Frames to keep: for each query, the last step at or before it and the next one.
-    let times: Vec<f64> = (0..=steps).map(step_time).collect();
-    let mut keep = vec![false; steps + 1];
-    keep[0] = true;
-    keep[steps] = true;
-    for &t in queries {
-        let k = times.partition_point(|&s| s <= t);
-        for i in [k.saturating_sub(1), k.min(steps)] {
-            keep[i] = true;
-        }
-    }
-    let mut keys: Vec<(Vec<Option<[f64; 2]>>, f64)> = Vec::new();
-    for k in 1..=steps {
-        let t = step_time(k);
-        let key = (
-            sequence.targets_at(t, &workspace.points),
-            sequence.rounding_at(t),
-        );
-        if keys.last() != Some(&key) && !keys.contains(&key) {
-            keys.push(key);
-        }
-    }
-    // Each hold is solved once, by whoever claims it first.
-    type Slot = Mutex<Option<Result<Hold, crate::model::ModelError>>>;
-    let slots: Vec<Slot> = keys.iter().map(|_| Mutex::new(None)).collect();
-    let claimed: Vec<AtomicBool> = keys.iter().map(|_| AtomicBool::new(false)).collect();
-    let solve = |i: usize| {
-        if !claimed[i].swap(true, Ordering::AcqRel) {
-            let (targets, r) = &keys[i];
-            let mut base = model.rest_map();
-            if let Some(oo) = lip_muscle {
-                base[oo] = r.clamp(0.0, 1.0);
-            }
-            let hold = hold_activation(model, workspace, targets, &base, None, &settings.hold);
-            *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(hold);
-        }
-    };
-    let hold_of = |i: usize| -> Result<Hold, InverseError> {
-        solve(i);
-        loop {
-            {
-                let mut slot = slots[i].lock().unwrap_or_else(|e| e.into_inner());
-                match slot.as_ref() {
-                    Some(Ok(h)) => return Ok(h.clone()),
-                    Some(Err(_)) => {
-                        if let Some(Err(e)) = slot.take() {
-                            return Err(e.into());
-                        }
-                    }
-                    None => {}
-                }
-            }
-            // Another worker is solving it: help with the queue meanwhile.
-            if rayon::yield_now() != Some(rayon::Yield::Executed) {
-                std::thread::yield_now();
-            }
-        }
-    };
-    rayon::scope_fifo(|scope| {
-        for i in 0..keys.len() {
-            let solve = &solve;
-            scope.spawn_fifo(move |_| solve(i));
-        }
-        let mut current: Option<usize> = None;
-        let mut frames = Vec::new();
-        frames.push(ArticulationFrame {
-            time_s: 0.0,
-            positions: sim.positions().to_vec(),
-            activations: activations.clone(),
-            targets: sequence.targets_at(0.0, &workspace.points),
-        });
-        for k in 1..=steps {
-            let t = step_time(k);
-            let targets = sequence.targets_at(t, &workspace.points);
-            let key = (targets, sequence.rounding_at(t));
-            let index = keys.iter().position(|k| *k == key);
-            if index != current {
-                let hold = match index {
-                    Some(i) => Some(hold_of(i)?),
-                    None => None,
-                };
-                controller.set_hold(hold);
-                current = index;
-            }
-            let targets = key.0;
-            activations = controller.activations(workspace, &points(sim.positions()), &targets);
-            // The lips are not a control point: their rounding is commanded directly, through
-            // the same activation lag as the other muscles.
-            if let Some(oo) = lip_muscle {
-                let lag = (settings.step_s
-                    / settings.activation_time_constant_s.max(settings.step_s))
-                .min(1.0);
-                rounding += lag * (sequence.rounding_at(t) - rounding);
-                activations[oo] = rounding.clamp(0.0, 1.0);
-            }
-            sim.step(&activations)?;
-            if keep[k] {
-                frames.push(ArticulationFrame {
-                    time_s: t,
-                    positions: sim.positions().to_vec(),
-                    activations: activations.clone(),
-                    targets,
-                });
-            }
-        }
-        Ok(frames)
-    })
-}
-
 /// Run the targets + re-simulation stage and write its results into `inversion`.
 pub fn resimulate(
     problem: &Problem<'_>,
@@ -359,7 +213,7 @@ pub fn resimulate(
     let mut run = Vec::new();
     for it in 0..settings.dynamic_iterations {
         let seq = sequence_of(&ins, &targets, end_s);
-        run = articulate_kept(model, &workspace, &seq, controller, &queries)?;
+        run = articulate_at(model, &workspace, &seq, controller, &queries)?;
         progress("dynamic", it + 1, settings.dynamic_iterations);
         if it + 1 == settings.dynamic_iterations {
             break;
