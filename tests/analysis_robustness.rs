@@ -336,6 +336,34 @@ fn max_formant_above_nyquist_is_an_error() {
 }
 
 #[test]
+fn absurd_closed_phase_settings_are_refused_with_the_field_named() {
+    let x = steady_vowel(&MALE_VOWELS[2].1, 120.0, 0.3, 16_000);
+    let cases: [(&str, fn(&mut AnalysisSettings)); 4] = [
+        ("closed-phase fraction", |s| {
+            s.formant.closed_phase_fraction = 1.5
+        }),
+        ("closed-phase delay", |s| {
+            s.formant.closed_phase_delay_ms = f64::NAN
+        }),
+        ("closed-phase largest shift", |s| {
+            s.formant.closed_phase_max_shift = -0.1
+        }),
+        ("closed-phase largest shift", |s| {
+            s.formant.closed_phase_max_shift = f64::INFINITY
+        }),
+    ];
+    for (field, set) in cases {
+        let mut s = AnalysisSettings::default();
+        set(&mut s);
+        let e = analyse_samples(&x, 16_000, &s).unwrap_err();
+        assert!(
+            matches!(e, AnalysisError::InvalidSettings(_)) && e.to_string().contains(field),
+            "{field}: {e}"
+        );
+    }
+}
+
+#[test]
 fn every_sample_format_decodes_alike() {
     let settings = AnalysisSettings::default();
     let x = vowel_a(16_000);

@@ -16,6 +16,9 @@ use rustfft::num_complex::Complex;
 use rustfft::{Fft, FftPlanner};
 use std::sync::Arc;
 
+/// Bandwidth (Hz) below which a resonance counts as sharp for the closed-phase refit's guard.
+const CLOSED_PHASE_SHARP_HZ: f64 = 500.0;
+
 /// Frame layout (Praat's convention): frames whose physical formant window (twice the
 /// window length) fits inside the signal, centred as a group: `n = floor((D - W) / step) + 1`
 /// frames with centres `t0 + i * step`, `t0 = (D - (n - 1) * step) / 2`; none if `D < W`.
@@ -90,6 +93,9 @@ pub(crate) struct Engine {
     cp_weights: Vec<f64>,
     cp_residual: Vec<f64>,
     cp_saved: Vec<f64>,
+    /// Roots of the energy-weighted and of the refitted predictor (the refit's guard).
+    cp_check: LpcWorkspace,
+    cp_roots: [Vec<Candidate>; 2],
     frame_p: Vec<f64>,
     pitch_scratch: Vec<PitchCandidate>,
     states: StateTable,
@@ -190,6 +196,8 @@ impl Engine {
             cp_weights: Vec::new(),
             cp_residual: Vec::new(),
             cp_saved: Vec::new(),
+            cp_check: LpcWorkspace::new(order + formant.fallback_order_increase),
+            cp_roots: [Vec::new(), Vec::new()],
             frame_p: vec![0.0; np],
             pitch_scratch: Vec::new(),
             states: StateTable::with_max(MAX_CANDIDATES),
@@ -437,17 +445,56 @@ impl Engine {
         if count < 4 * order {
             return;
         }
-        if !masked_lpc(
+        let refitted = masked_lpc(
             &self.frame_u[lo..hi],
             order,
             &self.cp_weights,
             &mut self.lpc,
-        ) {
+        );
+        if !refitted || !self.refit_is_a_correction() {
             // Restore the energy-weighted predictor.
             let saved = std::mem::take(&mut self.cp_saved);
             self.lpc.set_coefficients(&saved);
             self.cp_saved = saved;
         }
+    }
+
+    /// The refit corrects a small bias of the energy-weighted fit (F1 pulled towards a
+    /// harmonic); where it moves the lowest sharp resonance by more than
+    /// [`FormantSettings::closed_phase_max_shift`], the closures were misread (noise, a
+    /// glottis that never closes) and the energy-weighted predictor is kept.
+    fn refit_is_a_correction(&mut self) -> bool {
+        let limit = self.fs_settings.closed_phase_max_shift;
+        if !(limit > 0.0) {
+            return true;
+        }
+        let lowest_sharp = |c: &[Candidate]| {
+            c.iter()
+                .filter(|c| c.bandwidth_hz < CLOSED_PHASE_SHARP_HZ)
+                .map(|c| c.frequency_hz)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut f = [0.0; 2];
+        for k in 0..2 {
+            let coefficients = if k == 0 {
+                &self.cp_saved[..]
+            } else {
+                self.lpc.coefficients()
+            };
+            self.cp_check.set_coefficients(coefficients);
+            lpc_roots(
+                &mut self.cp_check,
+                self.fs,
+                self.min_hz,
+                self.max_hz,
+                &mut self.cp_roots[k],
+            );
+            f[k] = lowest_sharp(&self.cp_roots[k]);
+        }
+        if !f[0].is_finite() || !f[1].is_finite() {
+            return f[0].is_finite() == f[1].is_finite();
+        }
+        (f[1] - f[0]).abs() <= limit * f[0]
     }
 
     /// Whether the candidates of a voiced frame look like F1 and F2 merged into one pole

@@ -97,12 +97,22 @@ pub struct FormantSettings {
     /// itself, smeared over a few samples by the resampling filters. Default 0.4.
     #[serde(default = "default_closed_phase_delay_ms")]
     pub closed_phase_delay_ms: f64,
+    /// Largest relative shift of the lowest sharp resonance (bandwidth under 500 Hz) that the
+    /// closed-phase refit may make; a larger one means the closures were misread and the
+    /// energy-weighted fit is kept (0: no guard). On vtinv's own speech the refit moves F1 by
+    /// at most 10 %; on arctic_a0007 9 of 187 voiced frames moved by 15-89 %.
+    #[serde(default = "default_closed_phase_max_shift")]
+    pub closed_phase_max_shift: f64,
     /// Tracker costs and reference values.
     pub tracker: TrackerSettings,
 }
 
 fn default_closed_phase_fraction() -> f64 {
     0.3
+}
+
+fn default_closed_phase_max_shift() -> f64 {
+    0.15
 }
 
 fn default_closed_phase_delay_ms() -> f64 {
@@ -135,6 +145,7 @@ impl Default for FormantSettings {
             fallback_order_increase: default_fallback_order_increase(),
             extra_lpc_order: default_extra_lpc_order(),
             closed_phase_fraction: default_closed_phase_fraction(),
+            closed_phase_max_shift: default_closed_phase_max_shift(),
             closed_phase_delay_ms: default_closed_phase_delay_ms(),
             tracker: TrackerSettings::default(),
         }

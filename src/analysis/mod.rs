@@ -239,6 +239,14 @@ impl AnalysisSettings {
                 f.closed_phase_delay_ms
             ));
         }
+        if !(f.closed_phase_max_shift.is_finite()
+            && (0.0..=1.0).contains(&f.closed_phase_max_shift))
+        {
+            return bad(format!(
+                "closed-phase largest shift {}: must be in [0, 1] (0: no guard)",
+                f.closed_phase_max_shift
+            ));
+        }
         if f.extra_lpc_order > 2 {
             return bad(format!(
                 "extra LPC order {}: must be at most 2",
