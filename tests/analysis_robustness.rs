@@ -338,7 +338,8 @@ fn max_formant_above_nyquist_is_an_error() {
 #[test]
 fn absurd_closed_phase_settings_are_refused_with_the_field_named() {
     let x = steady_vowel(&MALE_VOWELS[2].1, 120.0, 0.3, 16_000);
-    let cases: [(&str, fn(&mut AnalysisSettings)); 4] = [
+    type Setter = fn(&mut AnalysisSettings);
+    let cases: [(&str, Setter); 4] = [
         ("closed-phase fraction", |s| {
             s.formant.closed_phase_fraction = 1.5
         }),
