@@ -43,9 +43,11 @@ const TASKS: [(&str, [(f64, &str); 2]); 10] = [
 /// two that start from o (o-e, o-i: the static inversion puts the back rounded vowel's tongue
 /// too far forward); over the ten tasks mean r 0.39, RMSE 4.29 mm. Session 4 (shape anchor,
 /// lost-F2 reading of outlier frames): per task 1.3-4.9 mm; over the tasks mean r 0.51, RMSE
-/// 2.95 mm. The goal (r >= 0.9, RMSE <= 1.5 mm) is not met; these bounds only catch
-/// regressions (the per-task bound tightened from 10 to 7 mm in session 4).
-const MAX_TONGUE_MEAN_RMSE_MM: f64 = 7.0;
+/// 2.95 mm. Session 5 (tracker: order-11 LPC and the closed-phase refit): per task 1.0-3.7 mm;
+/// over the tasks mean r 0.62, RMSE 2.10 mm. The goal (r >= 0.9, RMSE <= 1.5 mm) is not
+/// met; these bounds only catch regressions (the per-task bound tightened from 10 to 7 mm in
+/// session 4, to 5 mm in session 5).
+const MAX_TONGUE_MEAN_RMSE_MM: f64 = 5.0;
 const MAX_PELLET_RMSE_MM: f64 = 12.0;
 
 struct Fixture {

@@ -24,12 +24,12 @@ use vtinv::inverse::groundtruth::{declining_f0, generate};
 use vtinv::inverse::{invert, InversionSettings, Problem, Source};
 use vtinv::model::Speaker;
 
-/// Mean tongue-point error (mm) of the static inversion at most (regression bound). It was
-/// 4.2 mm with the e-o ground truth at 3.25 mm; the controller's anti-windup (session 4)
-/// changed how the generator articulates e-o and the held-out figure moved to 4.77 mm with
-/// the inversion unchanged, a measure of how much the per-frame shape still depends on the
-/// formant details (issue 7's 1.6 mm is far off either way).
-const MAX_STATIC_POINT_ERROR_MM: f64 = 5.0;
+/// Mean tongue-point error (mm) of the static inversion at most (regression bound). Session 5
+/// measured 2.26 mm (a-i-a) and 2.83 mm (e-o) after the tracker's order-11 LPC and
+/// closed-phase refit (session 4: 3.66 and 4.77 mm, bound 5.0 mm); the bound keeps about
+/// 0.7 mm for the millimetre-scale moves that small changes of the measured tracks cause
+/// where the formants do not decide the shape (issue 7's 1.6 mm is not met).
+const MAX_STATIC_POINT_ERROR_MM: f64 = 3.5;
 /// Median relative F1 and F2 misfit against the measured tracks at most.
 const MAX_MEDIAN_F12_MISFIT: f64 = 0.03;
 
