@@ -93,9 +93,13 @@ pub(crate) struct Engine {
     cp_weights: Vec<f64>,
     cp_residual: Vec<f64>,
     cp_saved: Vec<f64>,
-    /// Roots of the energy-weighted and of the refitted predictor (the refit's guard).
+    /// Whether the last [`Engine::fit_lpc`] replaced the energy-weighted predictor (kept in
+    /// `cp_saved`) by the closed-phase refit.
+    cp_applied: bool,
+    /// Roots of the energy-weighted predictor (the refit's guard); its own workspace, so that
+    /// its warm start follows the energy-weighted fits of consecutive frames.
     cp_check: LpcWorkspace,
-    cp_roots: [Vec<Candidate>; 2],
+    cp_roots: Vec<Candidate>,
     frame_p: Vec<f64>,
     pitch_scratch: Vec<PitchCandidate>,
     states: StateTable,
@@ -197,7 +201,8 @@ impl Engine {
             cp_residual: Vec::new(),
             cp_saved: Vec::new(),
             cp_check: LpcWorkspace::new(order + formant.fallback_order_increase),
-            cp_roots: [Vec::new(), Vec::new()],
+            cp_applied: false,
+            cp_roots: Vec::new(),
             frame_p: vec![0.0; np],
             pitch_scratch: Vec::new(),
             states: StateTable::with_max(MAX_CANDIDATES),
@@ -344,13 +349,7 @@ impl Engine {
                     self.fs_settings.dap_iterations,
                 );
             }
-            lpc_roots(
-                &mut self.lpc,
-                self.fs,
-                self.min_hz,
-                self.max_hz,
-                &mut p.candidates,
-            );
+            self.candidates_of_fit(&mut p.candidates);
         } else {
             p.candidates.clear();
         }
@@ -370,6 +369,7 @@ impl Engine {
     /// Fit the predictor of `order` to the current formant frame: energy-weighted LP on
     /// voiced frames (`f0` given; if enabled), then closed-phase LP if enabled; Burg otherwise.
     fn fit_lpc(&mut self, order: usize, f0: Option<f64>) -> bool {
+        self.cp_applied = false;
         let Some(f0) = f0.filter(|_| self.weighting_samples > 0) else {
             return burg(&self.frame_f, order, &mut self.lpc);
         };
@@ -381,16 +381,54 @@ impl Engine {
             &mut self.lpc,
         );
         if ok && self.fs_settings.closed_phase_fraction > 0.0 {
-            self.closed_phase_refit(order, f0);
+            self.cp_applied = self.closed_phase_refit(order, f0);
         }
         ok
+    }
+
+    /// Formant candidates of the current predictor, with the closed-phase refit's guard: the
+    /// refit corrects a small bias of the energy-weighted fit (F1 pulled towards a harmonic);
+    /// where it moves the lowest sharp resonance by more than
+    /// [`FormantSettings::closed_phase_max_shift`], the closures were misread (noise, a
+    /// glottis that never closes) and the energy-weighted predictor and its roots are kept.
+    fn candidates_of_fit(&mut self, out: &mut Vec<Candidate>) {
+        lpc_roots(&mut self.lpc, self.fs, self.min_hz, self.max_hz, out);
+        let limit = self.fs_settings.closed_phase_max_shift;
+        if !self.cp_applied || !(limit > 0.0) {
+            return;
+        }
+        self.cp_check.set_coefficients(&self.cp_saved);
+        lpc_roots(
+            &mut self.cp_check,
+            self.fs,
+            self.min_hz,
+            self.max_hz,
+            &mut self.cp_roots,
+        );
+        let lowest_sharp = |c: &[Candidate]| {
+            c.iter()
+                .filter(|c| c.bandwidth_hz < CLOSED_PHASE_SHARP_HZ)
+                .map(|c| c.frequency_hz)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let (ew, refit) = (lowest_sharp(&self.cp_roots), lowest_sharp(out));
+        let kept = if ew.is_finite() && refit.is_finite() {
+            (refit - ew).abs() <= limit * ew
+        } else {
+            ew.is_finite() == refit.is_finite()
+        };
+        if !kept {
+            self.lpc.set_coefficients(&self.cp_saved);
+            std::mem::swap(out, &mut self.cp_roots);
+            self.cp_applied = false;
+        }
     }
 
     /// Closed-phase refit (see [`FormantSettings::closed_phase_fraction`]): glottal closures
     /// from the residual of the current predictor, then [`masked_lpc`] on the unwindowed
     /// frame with the window as weight inside the closed phases. Keeps the current predictor
     /// when too few samples are selected or the system is singular.
-    fn closed_phase_refit(&mut self, order: usize, f0: f64) {
+    fn closed_phase_refit(&mut self, order: usize, f0: f64) -> bool {
         let (lo, hi) = self.weighted_range;
         self.cp_saved.clear();
         self.cp_saved.extend_from_slice(self.lpc.coefficients());
@@ -399,7 +437,7 @@ impl Engine {
         let w = &self.formant_window[lo..hi];
         let n = x.len();
         if n <= 2 * order {
-            return;
+            return false;
         }
         // Residual normalised by the window, so closures at the edges compete fairly.
         self.cp_residual.clear();
@@ -413,21 +451,28 @@ impl Engine {
         }
         let period = self.fs / f0;
         // Closures: residual peaks at least 0.7 period apart, strongest first, each at
-        // least a fifth of the strongest.
-        let mut by_size: Vec<usize> = (order..n).collect();
-        by_size.sort_by(|&i, &j| self.cp_residual[j].total_cmp(&self.cp_residual[i]));
-        let top = by_size.first().map_or(0.0, |&i| self.cp_residual[i]);
+        // least a fifth of the strongest (greedy: the strongest sample not within 0.7
+        // period of one already taken, until it falls below a fifth; ties to the earlier).
+        let residual = &self.cp_residual;
         let mut gcis: Vec<usize> = Vec::new();
-        for &i in &by_size {
-            if self.cp_residual[i] < 0.2 * top {
+        let mut top = None;
+        loop {
+            let mut best: Option<usize> = None;
+            for i in order..n {
+                if gcis
+                    .iter()
+                    .all(|&g| (g as f64 - i as f64).abs() > 0.7 * period)
+                    && best.is_none_or(|b| residual[i] > residual[b])
+                {
+                    best = Some(i);
+                }
+            }
+            let Some(i) = best else { break };
+            let top = *top.get_or_insert(residual[i]);
+            if residual[i] < 0.2 * top {
                 break;
             }
-            if gcis
-                .iter()
-                .all(|&g| (g as f64 - i as f64).abs() > 0.7 * period)
-            {
-                gcis.push(i);
-            }
+            gcis.push(i);
         }
         let delay = (self.fs_settings.closed_phase_delay_ms * 1e-3 * self.fs).round() as usize;
         let length = (self.fs_settings.closed_phase_fraction * period).round() as usize;
@@ -443,7 +488,7 @@ impl Engine {
             }
         }
         if count < 4 * order {
-            return;
+            return false;
         }
         let refitted = masked_lpc(
             &self.frame_u[lo..hi],
@@ -451,50 +496,13 @@ impl Engine {
             &self.cp_weights,
             &mut self.lpc,
         );
-        if !refitted || !self.refit_is_a_correction() {
+        if !refitted {
             // Restore the energy-weighted predictor.
             let saved = std::mem::take(&mut self.cp_saved);
             self.lpc.set_coefficients(&saved);
             self.cp_saved = saved;
         }
-    }
-
-    /// The refit corrects a small bias of the energy-weighted fit (F1 pulled towards a
-    /// harmonic); where it moves the lowest sharp resonance by more than
-    /// [`FormantSettings::closed_phase_max_shift`], the closures were misread (noise, a
-    /// glottis that never closes) and the energy-weighted predictor is kept.
-    fn refit_is_a_correction(&mut self) -> bool {
-        let limit = self.fs_settings.closed_phase_max_shift;
-        if !(limit > 0.0) {
-            return true;
-        }
-        let lowest_sharp = |c: &[Candidate]| {
-            c.iter()
-                .filter(|c| c.bandwidth_hz < CLOSED_PHASE_SHARP_HZ)
-                .map(|c| c.frequency_hz)
-                .fold(f64::INFINITY, f64::min)
-        };
-        let mut f = [0.0; 2];
-        for k in 0..2 {
-            let coefficients = if k == 0 {
-                &self.cp_saved[..]
-            } else {
-                self.lpc.coefficients()
-            };
-            self.cp_check.set_coefficients(coefficients);
-            lpc_roots(
-                &mut self.cp_check,
-                self.fs,
-                self.min_hz,
-                self.max_hz,
-                &mut self.cp_roots[k],
-            );
-            f[k] = lowest_sharp(&self.cp_roots[k]);
-        }
-        if !f[0].is_finite() || !f[1].is_finite() {
-            return f[0].is_finite() == f[1].is_finite();
-        }
-        (f[1] - f[0]).abs() <= limit * f[0]
+        refitted
     }
 
     /// Whether the candidates of a voiced frame look like F1 and F2 merged into one pole
@@ -552,13 +560,9 @@ impl Engine {
                 self.fs_settings.dap_iterations,
             );
         }
-        lpc_roots(
-            &mut self.lpc,
-            self.fs,
-            self.min_hz,
-            self.max_hz,
-            &mut self.fallback,
-        );
+        let mut fallback = std::mem::take(&mut self.fallback);
+        self.candidates_of_fit(&mut fallback);
+        self.fallback = fallback;
         let limit = self.merge_sharp_hz();
         let split = self
             .fallback

@@ -28,6 +28,8 @@ pub struct LpcWorkspace {
     weights: Vec<f64>,
     weighted: Vec<f64>,
     covariance: Vec<f64>,
+    /// Runs of non-zero weight of [`masked_lpc`].
+    segments: Vec<(usize, usize)>,
     companion: DMatrix<f64>,
     /// Roots of the last polynomial solved, in the order the deflation found them (the
     /// starting points of the next frame's Laguerre iterations), and its degree.
@@ -45,6 +47,7 @@ impl LpcWorkspace {
             weights: Vec::new(),
             weighted: Vec::new(),
             covariance: Vec::new(),
+            segments: Vec::new(),
             companion: DMatrix::zeros(order.max(1), order.max(1)),
             last_roots: [Complex64::new(0.0, 0.0); MAX_ROOT_ORDER],
             last_order: 0,
@@ -174,7 +177,7 @@ pub fn weighted_lpc(x: &[f64], order: usize, m: usize, ws: &mut LpcWorkspace) ->
     let mut r = std::mem::take(&mut ws.covariance);
     r.clear();
     r.resize(q * q, 0.0);
-    let ok = weighted_solve(x, p, start, len, &mut r, ws);
+    let ok = weighted_solve(x, p, start, &[(0, len)], &mut r, ws);
     ws.covariance = r;
     ok
 }
@@ -196,34 +199,68 @@ pub fn masked_lpc(x: &[f64], order: usize, weights: &[f64], ws: &mut LpcWorkspac
     }
     ws.weights.clear();
     ws.weights.extend_from_slice(&weights[p..]);
+    // The sums run over the selected samples only (the closed phases are a third of the
+    // frame at most): runs of non-zero weight.
+    let mut segments = std::mem::take(&mut ws.segments);
+    segments.clear();
+    let mut run_start = None;
+    for (t, &w) in ws.weights.iter().enumerate() {
+        match (w != 0.0, run_start) {
+            (true, None) => run_start = Some(t),
+            (false, Some(a)) => {
+                segments.push((a, t));
+                run_start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(a) = run_start {
+        segments.push((a, ws.weights.len()));
+    }
     let q = p + 1;
     let mut r = std::mem::take(&mut ws.covariance);
     r.clear();
     r.resize(q * q, 0.0);
-    let ok = weighted_solve(x, p, p, n - p, &mut r, ws);
+    let ok = weighted_solve(x, p, p, &segments, &mut r, ws);
     ws.covariance = r;
+    ws.segments = segments;
     ok
 }
 
+/// Weighted covariances `r[i][j] = Σ_t w[t] x[t-i] x[t-j]` (0 <= i <= j <= p) over the
+/// sample ranges `segments` (offsets from `start` into `ws.weights`; the weight is zero
+/// elsewhere), then the normal equations solved by Cholesky into `ws.coefficients`.
 fn weighted_solve(
     x: &[f64],
     p: usize,
     start: usize,
-    len: usize,
+    segments: &[(usize, usize)],
     r: &mut [f64],
     ws: &mut LpcWorkspace,
 ) -> bool {
     let q = p + 1;
     for i in 0..=p {
         ws.weighted.clear();
-        ws.weighted.extend(
-            ws.weights
-                .iter()
-                .zip(&x[start - i..start - i + len])
-                .map(|(w, v)| w * v),
-        );
+        for &(a, b) in segments {
+            ws.weighted.extend(
+                ws.weights[a..b]
+                    .iter()
+                    .zip(&x[start - i + a..start - i + b])
+                    .map(|(w, v)| w * v),
+            );
+        }
         for j in i..=p {
-            r[i * q + j] = dot4(&ws.weighted, &x[start - j..start - j + len]);
+            let mut sum = 0.0;
+            let mut offset = 0;
+            for &(a, b) in segments {
+                let len = b - a;
+                sum += dot4(
+                    &ws.weighted[offset..offset + len],
+                    &x[start - j + a..start - j + b],
+                );
+                offset += len;
+            }
+            r[i * q + j] = sum;
         }
     }
     // Solve r[1..=p][1..=p] a = -r[0][1..=p] by Cholesky (the matrix is positive
