@@ -144,6 +144,9 @@ fn absurd_parameters_exit_2_without_output() {
         (vec!["--step-ms", "nan"], "step-ms"),
         (vec!["--channel", "1"], "channel 1 does not exist"),
         (vec!["--f0-min", "300", "--f0-max", "100"], "F0 range"),
+        (vec!["--closed-phase", "2"], "closed-phase fraction"),
+        (vec!["--closed-phase", "-0.1"], "closed-phase fraction"),
+        (vec!["--closed-phase", "nan"], "closed-phase fraction"),
     ] {
         let mut all = vec!["formants", s(&wav), "--out", s(&out), "--svg", s(&svg)];
         all.extend(args);

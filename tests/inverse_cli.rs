@@ -246,6 +246,7 @@ fn bad_input_exits_2_without_output() {
         vec!["--step-ms", "-5"],
         vec!["--max-formant", "NaN"],
         vec!["--dynamic-iterations", "1000"],
+        vec!["--closed-phase", "1.5"],
     ] {
         let mut a = vec!["invert", s(&v), "--out", s(&out)];
         a.extend(args.iter());

@@ -66,6 +66,11 @@ pub struct EvalArgs {
     /// Maximum formant of the analysis (Hz), or `auto` (chosen per recording, as `invert`).
     #[arg(long, default_value = "5000", allow_negative_numbers = true)]
     pub max_formant: String,
+    /// Closed-phase refit of the LPC on voiced frames: the fraction of each glottal period
+    /// after a closure that the refit uses (0: off, the energy-weighted fit only, closer to
+    /// Praat; see README, Formant and F0 analysis).
+    #[arg(long, default_value_t = vtinv::analysis::AnalysisSettings::default().formant.closed_phase_fraction, allow_negative_numbers = true)]
+    pub closed_phase: f64,
     /// Nothing on stdout but the summary.
     #[arg(long)]
     pub quiet: bool,
@@ -105,6 +110,7 @@ pub fn run(args: EvalArgs) -> Result<(), Error> {
         ));
     }
     super::parse_max_formant(&args.max_formant)?;
+    analysis_settings(&args).validate()?;
     let work = || -> Result<(), Error> {
         match (&args.txy, &args.dir) {
             (Some(txy), None) => run_one(&args, txy),
@@ -163,6 +169,7 @@ fn analysis_settings(args: &EvalArgs) -> AnalysisSettings {
     if let Ok(Some(hz)) = super::parse_max_formant(&args.max_formant) {
         s.formant.max_formant_hz = hz;
     }
+    s.formant.closed_phase_fraction = args.closed_phase;
     s
 }
 

@@ -31,6 +31,11 @@ pub struct FormantsArgs {
     /// Also draw the tracks over a spectrogram into this SVG file.
     #[arg(long)]
     pub svg: Option<PathBuf>,
+    /// Closed-phase refit of the LPC on voiced frames: the fraction of each glottal period
+    /// after a closure that the refit uses (0: off, the energy-weighted fit only, closer to
+    /// Praat; see README, Formant and F0 analysis).
+    #[arg(long, default_value_t = vtinv::analysis::AnalysisSettings::default().formant.closed_phase_fraction, allow_negative_numbers = true)]
+    pub closed_phase: f64,
 }
 
 pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
@@ -51,6 +56,8 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
     settings.formant.time_step_s = args.step_ms / 1000.0;
     settings.pitch.f0_min_hz = args.f0_min;
     settings.pitch.f0_max_hz = args.f0_max;
+    settings.formant.closed_phase_fraction = args.closed_phase;
+    settings.validate()?;
     let channel = args
         .channel
         .map_or(ChannelSelect::Mix, ChannelSelect::Index);

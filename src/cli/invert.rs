@@ -62,6 +62,11 @@ pub struct InvertArgs {
     /// Analysis frame step (ms).
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub step_ms: f64,
+    /// Closed-phase refit of the LPC on voiced frames: the fraction of each glottal period
+    /// after a closure that the refit uses (0: off, the energy-weighted fit only, closer to
+    /// Praat; see README, Formant and F0 analysis).
+    #[arg(long, default_value_t = vtinv::analysis::AnalysisSettings::default().formant.closed_phase_fraction, allow_negative_numbers = true)]
+    pub closed_phase: f64,
     /// Analyse only this channel (0 = first); default: mix to mono.
     #[arg(long)]
     pub channel: Option<u16>,
@@ -96,6 +101,8 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
         analysis_settings.formant.max_formant_hz = hz;
     }
     analysis_settings.formant.time_step_s = args.step_ms / 1000.0;
+    analysis_settings.formant.closed_phase_fraction = args.closed_phase;
+    analysis_settings.validate()?;
     let channel = args
         .channel
         .map_or(ChannelSelect::Mix, ChannelSelect::Index);
