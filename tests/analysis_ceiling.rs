@@ -43,13 +43,19 @@ tongue_dorsum_mm = [-48, 5]
 jaw_mm = [-3.5, -10]
 ";
 
-#[test]
-fn model_speech_gets_a_lower_ceiling_and_loses_its_f2_f3_bias() {
+/// [`SEQUENCE`] articulated and synthesised by the default speaker (16 kHz).
+fn model_speech() -> (ModelForward, GroundTruth, Vec<f64>) {
     let speaker = Speaker::default_male();
     let forward = ModelForward::new(&speaker).unwrap();
     let seq = TargetSequence::from_toml(SEQUENCE, &speaker).unwrap();
     let gt = generate(&forward, &seq, &declining_f0(120.0), 16000).unwrap();
     let samples: Vec<f64> = gt.samples.iter().map(|&v| v as f64).collect();
+    (forward, gt, samples)
+}
+
+#[test]
+fn model_speech_gets_a_lower_ceiling_and_loses_its_f2_f3_bias() {
+    let (forward, gt, samples) = model_speech();
     // Praat's order (10 at 5000 Hz): the bias the ceiling search is meant to remove. The
     // default order 11 removes most of it already (see the next test).
     let mut base = AnalysisSettings::default();
@@ -94,14 +100,10 @@ fn model_speech_gets_a_lower_ceiling_and_loses_its_f2_f3_bias() {
 }
 
 /// At the default LPC order (11: five formants and a real pole for the spectral tilt) the
-/// 5000 Hz ceiling leaves little F2/F3 bias on the same speech. Measured +0.6 / +0.8 %.
+/// 5000 Hz ceiling leaves little F2/F3 bias on the same speech. Measured +0.8 / +0.7 %.
 #[test]
 fn default_order_leaves_little_f2_f3_bias_on_model_speech() {
-    let speaker = Speaker::default_male();
-    let forward = ModelForward::new(&speaker).unwrap();
-    let seq = TargetSequence::from_toml(SEQUENCE, &speaker).unwrap();
-    let gt = generate(&forward, &seq, &declining_f0(120.0), 16000).unwrap();
-    let samples: Vec<f64> = gt.samples.iter().map(|&v| v as f64).collect();
+    let (forward, gt, samples) = model_speech();
     let track = analyse_samples(&samples, 16000, &AnalysisSettings::default()).unwrap();
     let b = f23_bias(&forward, &gt, &track);
     println!(
