@@ -228,6 +228,8 @@ type JumpPoints = ([[f32; 2]; MAX_JUMP_POINTS], usize);
 const MAX_JUMP_POINTS: usize = 8;
 
 fn jump_points(problem: &Problem<'_>, e: usize) -> JumpPoints {
+    // Problem::new sets five (T1-T4, MNI); more would be silently left out of the price.
+    debug_assert!(problem.jump_points.len() <= MAX_JUMP_POINTS);
     let entry = problem.codebook.entry(e);
     let mut out = [[0.0f32; 2]; MAX_JUMP_POINTS];
     let n = problem.jump_points.len().min(MAX_JUMP_POINTS);
