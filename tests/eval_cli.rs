@@ -44,10 +44,11 @@ const TASKS: [(&str, [(f64, &str); 2]); 10] = [
 /// too far forward); over the ten tasks mean r 0.39, RMSE 4.29 mm. Session 4 (shape anchor,
 /// lost-F2 reading of outlier frames): per task 1.3-4.9 mm; over the tasks mean r 0.51, RMSE
 /// 2.95 mm. Session 5 (tracker: order-11 LPC and the closed-phase refit): per task 1.0-3.7 mm;
-/// over the tasks mean r 0.62, RMSE 2.10 mm. The goal (r >= 0.9, RMSE <= 1.5 mm) is not
-/// met; these bounds only catch regressions (the per-task bound tightened from 10 to 7 mm in
-/// session 4, to 5 mm in session 5).
-const MAX_TONGUE_MEAN_RMSE_MM: f64 = 5.0;
+/// over the tasks mean r 0.62, RMSE 2.10 mm. Session 6 (effort prior of the initial path): per
+/// task 0.8-2.5 mm; over the tasks mean r 0.73, RMSE 1.85 mm. The goal (r >= 0.9,
+/// RMSE <= 1.5 mm) is not met; these bounds only catch regressions (the per-task bound
+/// tightened from 10 to 7 mm in session 4, to 5 mm in session 5, to 3.5 mm in session 6).
+const MAX_TONGUE_MEAN_RMSE_MM: f64 = 3.5;
 const MAX_PELLET_RMSE_MM: f64 = 12.0;
 
 struct Fixture {

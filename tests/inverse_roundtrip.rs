@@ -28,8 +28,9 @@ use vtinv::model::Speaker;
 /// measured 2.26 mm (a-i-a) and 2.83 mm (e-o) after the tracker's order-11 LPC and
 /// closed-phase refit (session 4: 3.66 and 4.77 mm, bound 5.0 mm); the bound keeps about
 /// 0.7 mm for the millimetre-scale moves that small changes of the measured tracks cause
-/// where the formants do not decide the shape (issue 7's 1.6 mm is not met).
-const MAX_STATIC_POINT_ERROR_MM: f64 = 3.5;
+/// where the formants do not decide the shape (issue 7's 1.6 mm is not met). Session 6 (effort
+/// prior of the initial path): 2.23 mm (a-i-a) and 1.17 mm (e-o); bound 3.5 -> 3.0 mm.
+const MAX_STATIC_POINT_ERROR_MM: f64 = 3.0;
 /// Median relative F1 and F2 misfit against the measured tracks at most.
 const MAX_MEDIAN_F12_MISFIT: f64 = 0.03;
 

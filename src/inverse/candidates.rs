@@ -265,8 +265,26 @@ pub fn best_path(
     if frames.is_empty() {
         return path;
     }
+    // The cost of a candidate in the path: its formant cost plus the effort prior.
+    let w_effort = settings.path_effort_weight;
+    let path_costs = |c: &FrameCandidates| -> Vec<f64> {
+        c.entries
+            .iter()
+            .zip(&c.costs)
+            .map(|(&e, &cost)| {
+                let effort: f64 = problem
+                    .codebook
+                    .entry(e)
+                    .map
+                    .iter()
+                    .map(|&a| (a as f64) * (a as f64))
+                    .sum();
+                cost + w_effort * effort
+            })
+            .collect()
+    };
     // cost[j], back[t][j] over the usable frames only.
-    let mut cost: Vec<f64> = cands[frames[0]].costs.clone();
+    let mut cost: Vec<f64> = path_costs(&cands[frames[0]]);
     let mut back: Vec<Vec<usize>> = vec![Vec::new()];
     for w in frames.windows(2) {
         let (prev, cur) = (w[0], w[1]);
@@ -274,6 +292,7 @@ pub fn best_path(
         let scale = settings.jump_weight_per_mm2 / gap;
         let pc = &cands[prev];
         let cc = &cands[cur];
+        let cc_costs = path_costs(cc);
         // The jump points of the previous frame's candidates, gathered once (the inner loop
         // runs over every pair).
         let prev_points: Vec<JumpPoints> = pc
@@ -285,7 +304,7 @@ pub fn best_path(
         let (new_cost, arg): (Vec<f64>, Vec<usize>) = cc
             .entries
             .par_iter()
-            .zip(&cc.costs)
+            .zip(&cc_costs)
             .map(|(&e, &c)| {
                 let pb = jump_points(problem, e);
                 let mut best = f64::INFINITY;

@@ -9,8 +9,9 @@
 //!    candidates.
 //! 2. **Initial path** ([`candidates::best_path`]): dynamic programming over frames and
 //!    candidates; cost = relative formant misfit (F1-F4 weighted, under the candidate's
-//!    reading) + a price on the jump of the articulatory points (T1-T4, MNI, mm) between
-//!    consecutive frames. The refinement fits each frame as its path entry reads it
+//!    reading) + an effort prior (sum of squared activations: among shapes the formants do
+//!    not tell apart, the least effort) + a price on the jump of the articulatory points
+//!    (T1-T4, MNI, mm) between consecutive frames. The refinement fits each frame as its path entry reads it
 //!    ([`candidates::read_track`]).
 //! 3. **Refinement** ([`refine`]): along the path, each frame's activations are refined by
 //!    Gauss-Newton steps with the real model. The formant Jacobian comes from implicit
@@ -82,6 +83,15 @@ pub struct InversionSettings {
     /// Price of the articulatory jump between consecutive frames in the initial path, per
     /// mm² of mean squared displacement of T1-T4 and MNI.
     pub jump_weight_per_mm2: f64,
+    /// Effort prior of the initial path: added to each candidate's cost, times the sum of
+    /// its squared activations. The formants do not decide the shape; among candidates
+    /// that explain a frame about equally well, this prefers the least muscular effort
+    /// (minimum effort as in models of speech motor control). Measured in session 6 (see
+    /// README "Results"), 0 -> 2e-2: static T1-T4 error on the tuning sequences 3.13 ->
+    /// 2.44 mm (1e-2 to 5e-2 all within 0.1 mm of that; 0.1 worse), on the held-out round
+    /// trip 2.26 / 2.83 -> 2.23 / 1.17 mm; the evaluation's mean r 0.62 -> 0.73, RMSE 2.10 ->
+    /// 1.85 mm; arctic_a0007 static F1/F2 misfit 6.7 / 8.5 -> 7.1 / 8.9 % (slightly worse).
+    pub path_effort_weight: f64,
     /// Formant cost (weighted squared relative misfit) above which a candidate counts as
     /// not explaining the frame; a frame none of whose candidates explains it is an
     /// outlier (see [`candidates::frame_candidates`]).
@@ -145,6 +155,7 @@ impl Default for InversionSettings {
             candidates: 200,
             formant_weights: [1.0, 1.0, 0.5, 0.25],
             jump_weight_per_mm2: 1e-2,
+            path_effort_weight: 2e-2,
             outlier_cost: 2e-2,
             relabel_penalty: 5e-3,
             gauss_newton_steps: 4,
@@ -179,6 +190,7 @@ impl InversionSettings {
         }
         for (v, name) in [
             (self.jump_weight_per_mm2, "jump weight"),
+            (self.path_effort_weight, "path effort weight"),
             (self.lambda_previous, "continuity weight"),
             (self.lambda_effort, "effort weight"),
             (self.lambda_anchor_per_mm2, "anchor weight"),
