@@ -47,10 +47,16 @@ fn equal_formant_costs_go_to_the_least_effort() {
     }];
     let with = InversionSettings::default();
     assert!(with.path_effort_weight > 0.0);
-    assert_eq!(best_path(&problem, &track, &cands, &with), vec![Some(least)]);
+    assert_eq!(
+        best_path(&problem, &track, &cands, &with),
+        vec![Some(least)]
+    );
     let without = InversionSettings {
         path_effort_weight: 0.0,
         ..InversionSettings::default()
     };
-    assert_eq!(best_path(&problem, &track, &cands, &without), vec![Some(most)]);
+    assert_eq!(
+        best_path(&problem, &track, &cands, &without),
+        vec![Some(most)]
+    );
 }

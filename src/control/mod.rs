@@ -288,17 +288,19 @@ impl Controller {
                 projection[i] += share * w * (e[0] * v[0] + e[1] * v[1]) / norm2;
             }
         }
-        // Hold plus proportional drive; a negative projection only relaxes the muscle.
+        // Hold plus proportional drive; a negative projection only relaxes the muscle. A
+        // muscle outside every point's synergy keeps its hold (0 in a solved hold, which
+        // only uses synergy muscles; the given value in an explicit feed-forward one).
         let mut drive: Vec<f64> = (0..n)
             .map(|i| {
-                if !driven[i] {
-                    return 0.0;
-                }
                 let hold = self
                     .hold
                     .as_ref()
                     .and_then(|hd| hd.activations.get(i).copied())
                     .unwrap_or(0.0);
+                if !driven[i] {
+                    return hold;
+                }
                 hold + s.proportional_gain * projection[i]
             })
             .collect();
@@ -405,13 +407,30 @@ fn run_controlled(
     let lip_muscle = model.body.muscles.iter().position(|m| m.group == "lips");
     let mut rounding = 0.0;
     let step_time = |k: usize| k as f64 * settings.step_s;
-    let mut keys: Vec<(Vec<Option<[f64; 2]>>, f64)> = Vec::new();
-    for k in 1..=steps {
-        let t = step_time(k);
-        let key = (
+    let n_muscles = model.muscle_names().len();
+    for (i, tt) in sequence.targets.iter().enumerate() {
+        if let Some(ff) = &tt.feedforward {
+            if ff.len() != n_muscles || ff.iter().any(|a| !(0.0..=1.0).contains(a)) {
+                return Err(ControlError::Sequence(format!(
+                    "target {}: the feed-forward activation needs {n_muscles} values in [0, 1]",
+                    i + 1
+                )));
+            }
+        }
+    }
+    // A hold per distinct (targets, rounding, explicit feed-forward target).
+    type HoldKey = (Vec<Option<[f64; 2]>>, f64, Option<usize>);
+    let key_at = |t: f64| -> HoldKey {
+        (
             sequence.targets_at(t, &workspace.points),
             sequence.rounding_at(t),
-        );
+            sequence.feedforward_at(t),
+        )
+    };
+    let mut keys: Vec<HoldKey> = Vec::new();
+    for k in 1..=steps {
+        let t = step_time(k);
+        let key = key_at(t);
         if keys.last() != Some(&key) && !keys.contains(&key) {
             keys.push(key);
         }
@@ -422,12 +441,26 @@ fn run_controlled(
     let claimed: Vec<AtomicBool> = keys.iter().map(|_| AtomicBool::new(false)).collect();
     let solve = |i: usize| {
         if !claimed[i].swap(true, Ordering::AcqRel) {
-            let (targets, r) = &keys[i];
-            let mut base = model.rest_map();
-            if let Some(oo) = lip_muscle {
-                base[oo] = r.clamp(0.0, 1.0);
-            }
-            let hold = hold_activation(model, workspace, targets, &base, None, &settings.hold);
+            let (targets, r, explicit) = &keys[i];
+            let hold = match explicit.and_then(|j| sequence.targets[j].feedforward.as_ref()) {
+                // The given pattern is the hold; the targets are its reached points.
+                Some(ff) => Ok(Hold {
+                    activations: ff.clone(),
+                    reached: targets.clone(),
+                    residual_cm: 0.0,
+                    static_solves: 0,
+                    shape: None,
+                    allowed: ff.iter().map(|&a| a > 0.0).collect(),
+                    jaw_recruited: false,
+                }),
+                None => {
+                    let mut base = model.rest_map();
+                    if let Some(oo) = lip_muscle {
+                        base[oo] = r.clamp(0.0, 1.0);
+                    }
+                    hold_activation(model, workspace, targets, &base, None, &settings.hold)
+                }
+            };
             *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(hold);
         }
     };
@@ -466,8 +499,7 @@ fn run_controlled(
         }];
         for k in 1..=steps {
             let t = step_time(k);
-            let targets = sequence.targets_at(t, &workspace.points);
-            let key = (targets, sequence.rounding_at(t));
+            let key = key_at(t);
             let index = keys.iter().position(|k| *k == key);
             if index != current {
                 let hold = match index {

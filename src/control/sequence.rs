@@ -48,6 +48,13 @@ pub struct TimedTarget {
     pub time_s: f64,
     pub label: String,
     pub target: PhoneTarget,
+    /// An explicit feed-forward (hold) activation per muscle of the model, for a target
+    /// whose muscle pattern is already known (the inversion's static MAP at the target
+    /// instant, whose equilibrium puts the points on the target). The controller then
+    /// takes it as the hold, aims at the target itself and solves no hold. `None` (every
+    /// sequence read from TOML): the hold is solved ([`super::hold_activation`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub feedforward: Option<Vec<f64>>,
 }
 
 /// A validated target sequence.
@@ -172,6 +179,7 @@ impl TargetSequence {
                 time_s: t.time_ms / 1000.0,
                 label: t.phone.clone().unwrap_or_else(|| "point".into()),
                 target,
+                feedforward: None,
             });
         }
         Ok(TargetSequence {
@@ -212,6 +220,19 @@ impl TargetSequence {
             }
         }
         r
+    }
+
+    /// The index of the target in force at time t (the latest at or before t; before the
+    /// first, the first) when it carries an explicit feed-forward activation.
+    pub fn feedforward_at(&self, t: f64) -> Option<usize> {
+        let k = self
+            .targets
+            .iter()
+            .take_while(|tt| tt.time_s <= t + 1e-12)
+            .count()
+            .max(1)
+            - 1;
+        self.targets.get(k)?.feedforward.as_ref().map(|_| k)
     }
 
     /// The target of each control point at time t (the latest target at or before t that

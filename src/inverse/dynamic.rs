@@ -5,8 +5,10 @@
 //!    least [`MIN_TARGET_SPACING_S`] apart, plus each run's first and last frame, are the
 //!    target instants `t_i`.
 //! 2. **Targets.** Each instant gives one target of the three control points (the static
-//!    positions at `t_i`) and a lip rounding (the static OO activation). The controller
-//!    lags its targets, so the target is switched on [`TARGET_LEAD_S`] before `t_i`.
+//!    positions at `t_i`) and a lip rounding (the static OO activation); optionally the
+//!    static MAP at `t_i` as the target's feed-forward activation
+//!    ([`InversionSettings::dynamic_feedforward`], off by default). The controller lags its targets, so the
+//!    target is switched on [`TARGET_LEAD_S`] before `t_i`.
 //! 3. **Analysis by synthesis.** The model is simulated through the sequence
 //!    ([`crate::control::articulate`]), the re-simulated control points at each `t_i` are
 //!    compared with the static ones, and each target moves by the difference (at most
@@ -30,8 +32,15 @@ use crate::model::V3;
 
 /// Shortest interval between two targets (s).
 pub const MIN_TARGET_SPACING_S: f64 = 0.06;
-/// The target is commanded this long before the instant it should be reached (s).
-pub const TARGET_LEAD_S: f64 = 0.04;
+/// The target is commanded this long before the instant it should be reached (s). The
+/// controlled model needs about 0.3 s to settle a 1 cm move (issue 5), so it lags fast
+/// speech. Measured in session 6 (scan with feed-forward targets): 0.04 -> 0.1 s lowered
+/// the re-simulated F1-F3 misfit on arctic_a0007 from 31.0 / 21.3 / 14.5 % to 28.2 / 20.9 /
+/// 13.6 % and the dynamic T1-T4 error on the tuning sequences 3.15 -> 2.90 mm (0.02: 3.24,
+/// 0.07: 3.00, 0.13: 2.87, 0.16: 2.99 mm; arctic F1 worse again from 0.13). With solved
+/// holds (the default) 0.1 s gives 28.5 / 21.0 / 13.6 % and 2.75 mm (0.04 s: 30.8 / 21.1 /
+/// 14.5 % and 3.08 mm).
+pub const TARGET_LEAD_S: f64 = 0.1;
 /// Largest correction of a target per analysis-by-synthesis iteration (cm).
 pub const MAX_CORRECTION_CM: f64 = 0.5;
 
@@ -48,6 +57,8 @@ struct Instant {
     time_s: f64,
     points_cm: [[f64; 2]; 3],
     rounding: f64,
+    /// The static MAP at the instant (the feed-forward of its target).
+    map: Vec<f64>,
 }
 
 fn instants(
@@ -69,6 +80,7 @@ fn instants(
             [p[0] / 10.0, p[1] / 10.0]
         }),
         rounding: oo.map_or(0.0, |i| r.map[i]),
+        map: r.map.clone(),
     };
     // Runs of consecutive refined frames.
     let mut runs: Vec<Vec<usize>> = Vec::new();
@@ -130,7 +142,12 @@ fn instants(
     out
 }
 
-fn sequence_of(instants: &[Instant], targets: &[[[f64; 2]; 3]], end_s: f64) -> TargetSequence {
+fn sequence_of(
+    instants: &[Instant],
+    targets: &[[[f64; 2]; 3]],
+    end_s: f64,
+    feedforward: bool,
+) -> TargetSequence {
     let mut seq = Vec::with_capacity(instants.len());
     for (i, (ins, tg)) in instants.iter().zip(targets).enumerate() {
         let t = if i == 0 {
@@ -148,6 +165,7 @@ fn sequence_of(instants: &[Instant], targets: &[[[f64; 2]; 3]], end_s: f64) -> T
                 jaw: Some(tg[2]),
                 lip_rounding: Some(ins.rounding),
             },
+            feedforward: feedforward.then(|| ins.map.clone()),
         });
     }
     let last = seq.last().map_or(0.0, |s| s.time_s);
@@ -212,7 +230,7 @@ pub fn resimulate(
         .collect();
     let mut run = Vec::new();
     for it in 0..settings.dynamic_iterations {
-        let seq = sequence_of(&ins, &targets, end_s);
+        let seq = sequence_of(&ins, &targets, end_s, settings.dynamic_feedforward);
         run = articulate_at(model, &workspace, &seq, controller, &queries)?;
         progress("dynamic", it + 1, settings.dynamic_iterations);
         if it + 1 == settings.dynamic_iterations {

@@ -134,6 +134,17 @@ pub struct InversionSettings {
     /// dynamic T1-T4 error a-i-a 3.70 -> 3.62 mm, e-o 4.27 -> 4.21 mm, dynamic F1 misfit
     /// 7.5 -> 8.6 % and 5.8 -> 6.2 %. Not the default (F1 worse).
     pub dynamic_hold_refinements: usize,
+    /// The dynamic re-simulation takes the static MAP at each target instant as that
+    /// target's feed-forward activation ([`crate::control::TimedTarget::feedforward`])
+    /// instead of solving a hold for the control points (the static MAP's equilibrium is on
+    /// the targets by construction). Off by default. Measured in session 6: it saves the
+    /// holds' static solves (CPU time of `invert` on arctic_a0007 3.99 -> 2.96 s) with the
+    /// same re-simulated misfit there (28.2 / 20.9 / 13.6 % vs 28.5 / 21.0 / 13.6 %), but the
+    /// round trip's dynamic T1-T4 error is worse (held out 2.75 / 2.37 vs 2.32 / 2.30 mm,
+    /// tuning 2.90 vs 2.75 mm): at the controller's gain the tongue points' feedback through
+    /// a pattern with opposing muscles (GGp and IL) swings the tongue by up to 2.6 mm around
+    /// the target (`tests/control_feedforward.rs`).
+    pub dynamic_feedforward: bool,
     /// Speaker normalisation: the measured formants are divided by this factor before they
     /// are matched (a uniform vocal-tract length factor: the speaker's tract is the model's
     /// divided by it). `None`: estimated per recording in [[`SCALE_RANGE`]] (see
@@ -169,6 +180,7 @@ impl Default for InversionSettings {
             block_frames: 20,
             dynamic_iterations: 1,
             dynamic_hold_refinements: crate::control::HoldSettings::default().refinements,
+            dynamic_feedforward: false,
             formant_scale: Some(1.0),
         }
     }
