@@ -247,6 +247,8 @@ fn bad_input_exits_2_without_output() {
         vec!["--max-formant", "NaN"],
         vec!["--dynamic-iterations", "1000"],
         vec!["--closed-phase", "1.5"],
+        vec!["--path-effort", "NaN"],
+        vec!["--path-effort", "-1"],
     ] {
         let mut a = vec!["invert", s(&v), "--out", s(&out)];
         a.extend(args.iter());

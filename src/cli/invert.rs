@@ -47,6 +47,11 @@ pub struct InvertArgs {
     /// Codebook candidates per frame.
     #[arg(long, default_value_t = InversionSettings::default().candidates)]
     pub candidates: usize,
+    /// Effort prior of the initial path, per unit of the summed squared activations: among
+    /// shapes that fit the formants about equally, prefer the least muscular effort (0: off,
+    /// the closest formant fit; see README, Inversion results).
+    #[arg(long, default_value_t = InversionSettings::default().path_effort_weight, allow_negative_numbers = true)]
+    pub path_effort: f64,
     /// Analysis-by-synthesis iterations of the dynamic re-simulation (0: static only).
     #[arg(long, default_value_t = InversionSettings::default().dynamic_iterations)]
     pub dynamic_iterations: usize,
@@ -91,6 +96,7 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     let max_formant = super::parse_max_formant(&args.max_formant)?;
     let settings = InversionSettings {
         candidates: args.candidates,
+        path_effort_weight: args.path_effort,
         dynamic_iterations: args.dynamic_iterations,
         formant_scale: parse_scale(&args.formant_scale)?,
         ..Default::default()
