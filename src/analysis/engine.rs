@@ -100,6 +100,9 @@ pub(crate) struct Engine {
     /// its warm start follows the energy-weighted fits of consecutive frames.
     cp_check: LpcWorkspace,
     cp_roots: Vec<Candidate>,
+    /// Glottal closures of the refit and the samples within 0.7 period of one (scratch).
+    cp_gcis: Vec<usize>,
+    cp_blocked: Vec<bool>,
     frame_p: Vec<f64>,
     pitch_scratch: Vec<PitchCandidate>,
     states: StateTable,
@@ -203,6 +206,8 @@ impl Engine {
             cp_check: LpcWorkspace::new(order + formant.fallback_order_increase),
             cp_applied: false,
             cp_roots: Vec::new(),
+            cp_gcis: Vec::new(),
+            cp_blocked: Vec::new(),
             frame_p: vec![0.0; np],
             pitch_scratch: Vec::new(),
             states: StateTable::with_max(MAX_CANDIDATES),
@@ -295,15 +300,21 @@ impl Engine {
         }
     }
 
+    /// `out[j]` = sample `start + j` (absolute index) of `src` (which starts at `buf_start`),
+    /// 0 outside it: zeros, one copy of the samples present, zeros.
     fn copy_window(src: &[f64], buf_start: usize, start: isize, out: &mut [f64]) {
-        for (j, slot) in out.iter_mut().enumerate() {
-            let k = start + j as isize;
-            *slot = if k >= buf_start as isize {
-                src.get(k as usize - buf_start).copied().unwrap_or(0.0)
-            } else {
-                0.0
-            };
+        let len = out.len() as isize;
+        let begin = buf_start as isize - start;
+        let end = begin + src.len() as isize;
+        let (lo, hi) = (begin.clamp(0, len) as usize, end.clamp(0, len) as usize);
+        if lo >= hi {
+            out.fill(0.0);
+            return;
         }
+        let from = (start + lo as isize) as usize - buf_start;
+        out[..lo].fill(0.0);
+        out[lo..hi].copy_from_slice(&src[from..from + (hi - lo)]);
+        out[hi..].fill(0.0);
     }
 
     fn compute_frame(&mut self, i: usize) {
@@ -443,9 +454,10 @@ impl Engine {
         self.cp_residual.clear();
         self.cp_residual.resize(n, 0.0);
         for t in order..n {
+            // e = x[t] + a1 x[t-1] + ... + ap x[t-p], in that order (no index checks).
             let mut e = x[t];
-            for (k, ak) in a.iter().enumerate().skip(1) {
-                e += ak * x[t - k];
+            for (ak, xk) in a[1..].iter().zip(x[t - order..t].iter().rev()) {
+                e += ak * xk;
             }
             self.cp_residual[t] = (e / w[t].max(1e-3)).abs();
         }
@@ -453,33 +465,38 @@ impl Engine {
         // Closures: residual peaks at least 0.7 period apart, strongest first, each at
         // least a fifth of the strongest (greedy: the strongest sample not within 0.7
         // period of one already taken, until it falls below a fifth; ties to the earlier).
+        // `cp_blocked[i]`: sample i is within 0.7 period of a closure taken (the same test
+        // as against each closure in turn, marked once per closure instead).
         let residual = &self.cp_residual;
-        let mut gcis: Vec<usize> = Vec::new();
+        let gcis = &mut self.cp_gcis;
+        gcis.clear();
+        let blocked = &mut self.cp_blocked;
+        blocked.clear();
+        blocked.resize(n, false);
         let mut top = None;
         loop {
             let mut best: Option<usize> = None;
             for i in order..n {
-                if gcis
-                    .iter()
-                    .all(|&g| (g as f64 - i as f64).abs() > 0.7 * period)
-                    && best.is_none_or(|b| residual[i] > residual[b])
-                {
+                if !blocked[i] && best.is_none_or(|b| residual[i] > residual[b]) {
                     best = Some(i);
                 }
             }
-            let Some(i) = best else { break };
-            let top = *top.get_or_insert(residual[i]);
-            if residual[i] < 0.2 * top {
+            let Some(g) = best else { break };
+            let top = *top.get_or_insert(residual[g]);
+            if residual[g] < 0.2 * top {
                 break;
             }
-            gcis.push(i);
+            gcis.push(g);
+            for (i, b) in blocked.iter_mut().enumerate().skip(order) {
+                *b |= !((g as f64 - i as f64).abs() > 0.7 * period);
+            }
         }
         let delay = (self.fs_settings.closed_phase_delay_ms * 1e-3 * self.fs).round() as usize;
         let length = (self.fs_settings.closed_phase_fraction * period).round() as usize;
         self.cp_weights.clear();
         self.cp_weights.resize(n, 0.0);
         let mut count = 0;
-        for &g in &gcis {
+        for &g in self.cp_gcis.iter() {
             for t in (g + delay)..(g + delay + length).min(n) {
                 if t >= order {
                     self.cp_weights[t] = w[t];

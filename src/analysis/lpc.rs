@@ -77,10 +77,9 @@ pub fn burg(x: &[f64], order: usize, ws: &mut LpcWorkspace) -> bool {
     if n <= order || order == 0 {
         return false;
     }
-    let energy: f64 = x.iter().map(|v| v * v).sum();
     // Relative to 1.0 full scale: below ~-300 dB there is nothing to model, and the
     // normalisations below would divide by (almost) zero.
-    if !(energy > 1e-30) || !energy.is_finite() {
+    if !has_energy(x) {
         return false;
     }
     // At stage m, forward[j] is the forward prediction error at sample j+m+1 and backward[j]
@@ -133,6 +132,33 @@ pub fn burg(x: &[f64], order: usize, ws: &mut LpcWorkspace) -> bool {
         ws.coefficients[i + 1] = -d[i];
     }
     ws.coefficients.iter().all(|c| c.is_finite())
+}
+
+/// Whether `Σ x²`, summed in order, is above 1e-30 and finite, mostly without that sum (one
+/// chain of dependent additions): the ordered sum of non-negative terms is at least the
+/// largest term, and at most `n` times it (to rounding), so a largest square above 1e-30
+/// and far below overflow decides it exactly; the sum decides the rest.
+fn has_energy(x: &[f64]) -> bool {
+    let (mut peak, mut total) = ([0.0f64; 4], [0.0f64; 4]);
+    let chunks = x.chunks_exact(4);
+    for &v in chunks.remainder() {
+        peak[0] = peak[0].max(v * v);
+        total[0] += v * v;
+    }
+    for c in chunks {
+        for l in 0..4 {
+            peak[l] = peak[l].max(c[l] * c[l]);
+            total[l] += c[l] * c[l];
+        }
+    }
+    // `total` finite: no square is NaN or infinite (`max` would skip a NaN).
+    let peak = peak.iter().copied().fold(0.0f64, f64::max);
+    let finite = ((total[0] + total[1]) + (total[2] + total[3])).is_finite();
+    if finite && peak > 1e-30 && peak * (x.len() as f64) < 1e300 {
+        return true;
+    }
+    let energy: f64 = x.iter().map(|v| v * v).sum();
+    energy > 1e-30 && energy.is_finite()
 }
 
 /// Highest order [`weighted_lpc`] handles.
@@ -249,18 +275,37 @@ fn weighted_solve(
                     .map(|(w, v)| w * v),
             );
         }
-        for j in i..=p {
-            let mut sum = 0.0;
+        // Four columns j at a time: each weighted sample is loaded once for four dot
+        // products, and their independent sums overlap (one dot product alone waits on its
+        // additions). Each sum is still [`dot4`]'s, in the same order: bitwise the same.
+        let mut j = i;
+        while j <= p {
+            let k = (p + 1 - j).min(4);
+            let mut sums = [0.0f64; 4];
             let mut offset = 0;
             for &(a, b) in segments {
                 let len = b - a;
-                sum += dot4(
-                    &ws.weighted[offset..offset + len],
-                    &x[start - j + a..start - j + b],
-                );
+                let wx = &ws.weighted[offset..offset + len];
+                let col = |jj: usize| &x[start - jj + a..start - jj + b];
+                let d: [f64; 4] = match k {
+                    4 => dot4_many(wx, [col(j), col(j + 1), col(j + 2), col(j + 3)]),
+                    3 => {
+                        let [d0, d1] = dot4_many(wx, [col(j), col(j + 1)]);
+                        [d0, d1, dot4(wx, col(j + 2)), 0.0]
+                    }
+                    2 => {
+                        let [d0, d1] = dot4_many(wx, [col(j), col(j + 1)]);
+                        [d0, d1, 0.0, 0.0]
+                    }
+                    _ => [dot4(wx, col(j)), 0.0, 0.0, 0.0],
+                };
+                for (s, v) in sums.iter_mut().zip(d).take(k) {
+                    *s += v;
+                }
                 offset += len;
             }
-            r[i * q + j] = sum;
+            r[i * q + j..i * q + j + k].copy_from_slice(&sums[..k]);
+            j += k;
         }
     }
     // Solve r[1..=p][1..=p] a = -r[0][1..=p] by Cholesky (the matrix is positive
@@ -300,6 +345,41 @@ fn weighted_solve(
         ws.coefficients[i + 1] = s / l(i, i);
     }
     ws.coefficients.iter().all(|c| c.is_finite())
+}
+
+/// [`dot4`] of `a` with each of `b` (each as long as `a`), computed together: the same
+/// partial sums in the same order, so each result is bitwise [`dot4`]'s.
+#[inline]
+fn dot4_many<const K: usize>(a: &[f64], b: [&[f64]; K]) -> [f64; K] {
+    // Lanes (0, 1) and (2, 3) of dot4's partial sums as pairs, each pair one multiply-add
+    // of two adjacent samples: a grouping across the K sums shuffled more than it computed.
+    #[inline(always)]
+    fn madd(acc: &mut [f64; 2], x: &[f64], y: &[f64]) {
+        let (x, y) = (&x[..2], &y[..2]);
+        *acc = [acc[0] + x[0] * y[0], acc[1] + x[1] * y[1]];
+    }
+    let n = a.len();
+    let b = b.map(|v| &v[..n]);
+    let chunks = n / 4;
+    let mut lo = [[0.0f64; 2]; K];
+    let mut hi = [[0.0f64; 2]; K];
+    for c in 0..chunks {
+        let x = &a[4 * c..4 * c + 4];
+        for k in 0..K {
+            let y = &b[k][4 * c..4 * c + 4];
+            madd(&mut lo[k], &x[..2], &y[..2]);
+            madd(&mut hi[k], &x[2..], &y[2..]);
+        }
+    }
+    let mut out = [0.0f64; K];
+    for k in 0..K {
+        let mut tail = 0.0;
+        for (x, y) in a[4 * chunks..].iter().zip(&b[k][4 * chunks..]) {
+            tail += x * y;
+        }
+        out[k] = (lo[k][0] + lo[k][1]) + (hi[k][0] + hi[k][1]) + tail;
+    }
+    out
 }
 
 /// Dot product with four partial sums (vectorises; the order of summation is fixed, so the

@@ -190,16 +190,26 @@ impl PitchAnalyzer {
         let s = &self.settings;
         let n = frame.len().min(self.window.len());
         let mean = frame[..n].iter().sum::<f64>() / n.max(1) as f64;
-        let mut local_peak = 0.0f64;
         for (slot, (x, w)) in self
             .buffer
             .iter_mut()
             .zip(frame[..n].iter().zip(self.window.iter()))
         {
-            let v = x - mean;
-            local_peak = local_peak.max(v.abs());
-            *slot = Complex::new(v * w, 0.0);
+            *slot = Complex::new((x - mean) * w, 0.0);
         }
+        // The peak in four independent running maxima (one chain of `max` waits on each
+        // comparison); the maximum does not depend on the order, so it is exactly the same.
+        let mut peaks = [0.0f64; 4];
+        let chunks = frame[..n].chunks_exact(4);
+        for &x in chunks.remainder() {
+            peaks[0] = peaks[0].max((x - mean).abs());
+        }
+        for c in chunks {
+            for l in 0..4 {
+                peaks[l] = peaks[l].max((c[l] - mean).abs());
+            }
+        }
+        let local_peak = peaks.iter().copied().fold(0.0f64, f64::max);
         for slot in self.buffer[n..self.fft_len].iter_mut() {
             *slot = Complex::new(0.0, 0.0);
         }

@@ -19,6 +19,11 @@ pub struct FixedLagViterbi {
     lag: usize,
     columns: VecDeque<Column>,
     pool: Vec<Column>,
+    /// State of each pending column on the path traced at the last push. A new trace that
+    /// meets it at some column follows it from there on (the back pointers of older columns
+    /// do not change), so it stops there: the same states as a full trace, at a few columns
+    /// per frame instead of `lag`.
+    path: VecDeque<usize>,
 }
 
 impl FixedLagViterbi {
@@ -27,6 +32,7 @@ impl FixedLagViterbi {
             lag: lag.max(1),
             columns: VecDeque::new(),
             pool: Vec::new(),
+            path: VecDeque::new(),
         }
     }
 
@@ -74,6 +80,7 @@ impl FixedLagViterbi {
             if let Some(old) = self.columns.pop_front() {
                 self.pool.push(old);
             }
+            self.path.pop_front();
             Some(state)
         } else {
             None
@@ -93,12 +100,21 @@ impl FixedLagViterbi {
         best
     }
 
-    fn trace_oldest(&self) -> usize {
+    /// The state of the oldest column on the best path to the newest one (updates `path`).
+    fn trace_oldest(&mut self) -> usize {
+        let n = self.columns.len();
+        // `path` covers the columns before the newest one (traced at the last push).
+        self.path.resize(n, usize::MAX);
         let mut state = self.best_last();
-        for column in self.columns.iter().skip(1).rev() {
-            state = column.back.get(state).copied().unwrap_or(0) as usize;
+        self.path[n - 1] = state;
+        for k in (1..n).rev() {
+            state = self.columns[k].back.get(state).copied().unwrap_or(0) as usize;
+            if self.path[k - 1] == state {
+                break;
+            }
+            self.path[k - 1] = state;
         }
-        state
+        self.path[0]
     }
 
     /// Decide all pending frames (end of input), oldest first.
@@ -112,6 +128,7 @@ impl FixedLagViterbi {
         while let Some(c) = self.columns.pop_front() {
             self.pool.push(c);
         }
+        self.path.clear();
         states
     }
 }
