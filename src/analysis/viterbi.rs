@@ -137,6 +137,36 @@ impl FixedLagViterbi {
 mod tests {
     use super::*;
 
+    /// The traceback that stops on the last push's path decides the same states as a full
+    /// traceback (the same decoder with the path forgotten before every push).
+    #[test]
+    fn cached_traceback_matches_full_traceback() {
+        let mut seed = 12345u64;
+        let mut rand = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let frames: Vec<Vec<f64>> = (0..300)
+            .map(|t| (0..1 + (t * 7) % 5).map(|_| rand()).collect())
+            .collect();
+        let transition = |i: usize, j: usize| 0.3 * (i as f64 - j as f64).abs();
+        for lag in [1, 3, 20] {
+            let (mut cached, mut full) = (FixedLagViterbi::new(lag), FixedLagViterbi::new(lag));
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for local in &frames {
+                a.extend(cached.push(local, transition));
+                full.path.clear();
+                b.extend(full.push(local, transition));
+            }
+            assert_eq!(a.len(), frames.len() - lag);
+            a.extend(cached.flush());
+            b.extend(full.flush());
+            assert_eq!(a, b, "lag {lag}");
+        }
+    }
+
     #[test]
     fn fixed_lag_matches_global_path() {
         // Two states; local costs favour state 1 briefly, but switching costs more.
