@@ -19,6 +19,11 @@ pub struct FixedLagViterbi {
     lag: usize,
     columns: VecDeque<Column>,
     pool: Vec<Column>,
+    /// State of each pending column on the path traced at the last push. A new trace that
+    /// meets it at some column follows it from there on (the back pointers of older columns
+    /// do not change), so it stops there: the same states as a full trace, at a few columns
+    /// per frame instead of `lag`.
+    path: VecDeque<usize>,
 }
 
 impl FixedLagViterbi {
@@ -27,6 +32,7 @@ impl FixedLagViterbi {
             lag: lag.max(1),
             columns: VecDeque::new(),
             pool: Vec::new(),
+            path: VecDeque::new(),
         }
     }
 
@@ -74,6 +80,7 @@ impl FixedLagViterbi {
             if let Some(old) = self.columns.pop_front() {
                 self.pool.push(old);
             }
+            self.path.pop_front();
             Some(state)
         } else {
             None
@@ -93,12 +100,21 @@ impl FixedLagViterbi {
         best
     }
 
-    fn trace_oldest(&self) -> usize {
+    /// The state of the oldest column on the best path to the newest one (updates `path`).
+    fn trace_oldest(&mut self) -> usize {
+        let n = self.columns.len();
+        // `path` covers the columns before the newest one (traced at the last push).
+        self.path.resize(n, usize::MAX);
         let mut state = self.best_last();
-        for column in self.columns.iter().skip(1).rev() {
-            state = column.back.get(state).copied().unwrap_or(0) as usize;
+        self.path[n - 1] = state;
+        for k in (1..n).rev() {
+            state = self.columns[k].back.get(state).copied().unwrap_or(0) as usize;
+            if self.path[k - 1] == state {
+                break;
+            }
+            self.path[k - 1] = state;
         }
-        state
+        self.path[0]
     }
 
     /// Decide all pending frames (end of input), oldest first.
@@ -112,6 +128,7 @@ impl FixedLagViterbi {
         while let Some(c) = self.columns.pop_front() {
             self.pool.push(c);
         }
+        self.path.clear();
         states
     }
 }
@@ -119,6 +136,36 @@ impl FixedLagViterbi {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The traceback that stops on the last push's path decides the same states as a full
+    /// traceback (the same decoder with the path forgotten before every push).
+    #[test]
+    fn cached_traceback_matches_full_traceback() {
+        let mut seed = 12345u64;
+        let mut rand = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let frames: Vec<Vec<f64>> = (0..300)
+            .map(|t| (0..1 + (t * 7) % 5).map(|_| rand()).collect())
+            .collect();
+        let transition = |i: usize, j: usize| 0.3 * (i as f64 - j as f64).abs();
+        for lag in [1, 3, 20] {
+            let (mut cached, mut full) = (FixedLagViterbi::new(lag), FixedLagViterbi::new(lag));
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for local in &frames {
+                a.extend(cached.push(local, transition));
+                full.path.clear();
+                b.extend(full.push(local, transition));
+            }
+            assert_eq!(a.len(), frames.len() - lag);
+            a.extend(cached.flush());
+            b.extend(full.flush());
+            assert_eq!(a, b, "lag {lag}");
+        }
+    }
 
     #[test]
     fn fixed_lag_matches_global_path() {
