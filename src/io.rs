@@ -61,6 +61,37 @@ where
     E: From<IoError>,
     F: FnOnce(&mut BufWriter<File>) -> Result<(), E>,
 {
+    // A symlink is followed: the file it points to is replaced, not the link.
+    let resolved;
+    let path = match fs::read_link(path) {
+        Ok(target) => {
+            resolved = match path.parent() {
+                Some(dir) if target.is_relative() => dir.join(target),
+                _ => target,
+            };
+            resolved.as_path()
+        }
+        Err(_) => path,
+    };
+    if let Ok(m) = fs::metadata(path) {
+        if m.is_dir() {
+            return Err(E::from(IoError::write(
+                path,
+                std::io::Error::new(std::io::ErrorKind::InvalidInput, "is a directory"),
+            )));
+        }
+        if !m.is_file() {
+            // A device or FIFO (/dev/stdout, /dev/null, a pipe): written in place. Renaming a
+            // temporary file over it would replace the device node itself.
+            let file = fs::OpenOptions::new()
+                .write(true)
+                .open(path)
+                .map_err(|e| IoError::write(path, e))?;
+            let mut writer = BufWriter::new(file);
+            fill(&mut writer)?;
+            return writer.flush().map_err(|e| E::from(IoError::write(path, e)));
+        }
+    }
     let tmp = temp_path_for(path);
     let file = File::create(&tmp).map_err(|e| IoError::write(path, e))?;
     let mut writer = BufWriter::new(file);
@@ -83,6 +114,34 @@ where
             Err(e)
         }
     }
+}
+
+/// Check, before any work, that `path` can be an output file: not a directory, in an existing
+/// directory. Nothing is created. (Permissions and free space are found when writing.)
+pub fn check_output_path(path: &Path) -> Result<(), IoError> {
+    let err = |kind, msg: &str| Err(IoError::write(path, std::io::Error::new(kind, msg)));
+    if path.as_os_str().is_empty() {
+        return err(std::io::ErrorKind::InvalidInput, "empty path");
+    }
+    if path.is_dir() {
+        return err(std::io::ErrorKind::InvalidInput, "is a directory");
+    }
+    let parent = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if !parent.is_dir() {
+        let what = if parent.exists() {
+            "is not a directory"
+        } else {
+            "does not exist"
+        };
+        return err(
+            std::io::ErrorKind::NotFound,
+            &format!("directory {} {what}", parent.display()),
+        );
+    }
+    Ok(())
 }
 
 /// Write a whole byte buffer atomically.

@@ -51,6 +51,7 @@ pub fn run(args: ArticulateArgs) -> Result<(), Error> {
             args.frame_ms
         )));
     }
+    super::check_outputs(&[args.out.as_deref(), args.svg.as_deref()])?;
     let speaker = super::load_speaker(args.speaker.as_ref())?;
     let text = vtinv::io::read_text(&args.sequence)?;
     let sequence = TargetSequence::from_toml(&text, &speaker)?;
@@ -60,11 +61,13 @@ pub fn run(args: ArticulateArgs) -> Result<(), Error> {
     let every = ((args.frame_ms / 1000.0 / settings.step_s).round() as usize).max(1);
     let frames = articulate(&model, &workspace, &sequence, settings, every)?;
     let names = model.muscle_names();
+    let mut outputs = super::Outputs::default();
     if let Some(path) = &args.svg {
         vtinv::io::write_bytes_atomic(
             path,
             picture(&model, &workspace, &frames, &names).as_bytes(),
         )?;
+        outputs.wrote(path);
     }
     if let Some(path) = &args.out {
         let out: Vec<Frame> = frames
@@ -95,6 +98,7 @@ pub fn run(args: ArticulateArgs) -> Result<(), Error> {
         };
         super::write_json(path, &run)?;
     }
+    outputs.commit();
     println!(
         "articulated {} targets over {:.3} s ({} frames)",
         sequence.targets.len(),

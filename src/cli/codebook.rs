@@ -87,6 +87,7 @@ pub fn run(args: CodebookArgs) -> Result<(), vtinv::Error> {
             out,
         } => build(entries, seed, shard, resume, speaker, threads, out),
         CodebookCommand::Merge { parts, out } => {
+            super::check_outputs(&[Some(&out)])?;
             let r = codebook::merge(&parts, &out)?;
             eprintln!(
                 "merged {} part(s) into {} ({} entries)",
@@ -125,6 +126,8 @@ fn build(
             "--threads must be at least 1".into(),
         ));
     }
+    // A bad --out would otherwise be found only when the finished build is renamed into place.
+    super::check_outputs(&[Some(&out)])?;
     let speaker = super::load_speaker(speaker.as_ref())?;
     let fwd = ModelForward::new(&speaker)?;
     let spec = default_sampling(&fwd.layout(), &speaker)?;
@@ -316,6 +319,7 @@ fn info(file: &Path, json: bool, targets: Option<&Path>) -> Result<(), vtinv::Er
 }
 
 fn plot(file: &Path, out: &Path, targets: Option<&Path>) -> Result<(), vtinv::Error> {
+    super::check_outputs(&[Some(out)])?;
     let cb = codebook::read(file)?;
     let targets = load_targets(targets)?;
     let (f1_lo, f1_hi, f2_lo, f2_hi) = (150.0, 1100.0, 500.0, 3000.0);

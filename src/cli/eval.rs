@@ -111,6 +111,11 @@ pub fn run(args: EvalArgs) -> Result<(), Error> {
     }
     super::parse_max_formant(&args.max_formant)?;
     analysis_settings(&args).validate()?;
+    super::check_outputs(&[
+        args.out.as_deref(),
+        args.out_csv.as_deref(),
+        args.svg.as_deref(),
+    ])?;
     let work = || -> Result<(), Error> {
         match (&args.txy, &args.dir) {
             (Some(txy), None) => run_one(&args, txy),
@@ -260,12 +265,16 @@ fn run_one(args: &EvalArgs, txy_path: &Path) -> Result<(), Error> {
     for w in &ev.warnings {
         eprintln!("warning: {w}");
     }
+    let mut outputs = super::Outputs::default();
     if let Some(path) = &args.out {
         super::write_json(path, &ev)?;
+        outputs.wrote(path);
     }
     if let Some(path) = &args.svg {
         vtinv::io::write_bytes_atomic(path, picture(&ev).as_bytes())?;
+        outputs.wrote(path);
     }
+    outputs.commit();
     print_task(&ev);
     Ok(())
 }
@@ -335,14 +344,18 @@ fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(), Error> {
             eprintln!("warning: {w}");
         }
     }
+    let mut outputs = super::Outputs::default();
     if let Some(path) = &args.out_csv {
         let rows: Vec<(&str, &vtinv::eval::ScoreReport)> =
             evals.iter().map(|e| (e.task.as_str(), &e.scores)).collect();
         vtinv::io::write_bytes_atomic(path, format_csv(&rows).as_bytes())?;
+        outputs.wrote(path);
     }
     if let Some(path) = &args.out {
         super::write_json(path, &evals)?;
+        outputs.wrote(path);
     }
+    outputs.commit();
     print_summary(dir, &evals);
     Ok(())
 }

@@ -63,7 +63,9 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
         .map_or(ChannelSelect::Mix, ChannelSelect::Index);
 
     // Everything that can be wrong with the input is found before any output file exists.
+    super::check_outputs(&[args.out.as_deref(), args.svg.as_deref()])?;
     super::probe_input(&args.input, &settings, channel)?;
+    let mut outputs = super::Outputs::default();
 
     let keep = args.svg.is_some();
     let mut track = Track::default();
@@ -86,6 +88,7 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
                 summary = Some(write_rows(w, path)?);
                 Ok::<(), vtinv::Error>(())
             })?;
+            outputs.wrote(path);
             summary
         }
         None => {
@@ -112,6 +115,8 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
         let title = format!("{}: formants over spectrogram", args.input.display());
         let doc = analysis::plot::render_tracks_svg(&spec, &track, &title);
         vtinv::io::write_bytes_atomic(svg_path, doc.as_bytes())?;
+        outputs.wrote(svg_path);
     }
+    outputs.commit();
     Ok(())
 }

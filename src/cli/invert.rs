@@ -52,7 +52,7 @@ pub struct InvertArgs {
     pub dynamic_iterations: usize,
     /// Speaker normalisation: measured formants are divided by this factor before matching
     /// (a uniform vocal-tract length factor), or `auto` to estimate it in 0.85-1.20.
-    #[arg(long, default_value = "1")]
+    #[arg(long, default_value = "1", allow_negative_numbers = true)]
     pub formant_scale: String,
     /// Maximum formant of the analysis (Hz; 5000 for a typical man, about 5500 for a woman),
     /// or `auto`: the ceiling whose F1-F3 tracks are smoothest, chosen per recording in
@@ -106,6 +106,12 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     let channel = args
         .channel
         .map_or(ChannelSelect::Mix, ChannelSelect::Index);
+    super::check_outputs(&[
+        args.out.as_deref(),
+        args.txy.as_deref(),
+        args.svg.as_deref(),
+        args.wav.as_deref(),
+    ])?;
     // Input checks first (WAV, codebook, model), before any work or output.
     let info = super::probe_input(&args.input, &analysis_settings, channel)?;
     let speaker = super::load_speaker(args.speaker.as_ref())?;
@@ -140,18 +146,26 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     };
     inv.codebook = codebook_name;
     inv.summary.elapsed_s = start.elapsed().as_secs_f64();
+    // --txy and --wav can fail on what the inversion found (no frames, nothing voiced):
+    // `outputs` removes what was written before such a failure.
+    let mut outputs = super::Outputs::default();
     if let Some(path) = &args.out {
         super::write_json(path, &inv)?;
+        outputs.wrote(path);
     }
     if let Some(path) = &args.txy {
         write_points_txy(path, &inv)?;
+        outputs.wrote(path);
     }
     if let Some(path) = &args.svg {
         vtinv::io::write_bytes_atomic(path, picture(&forward, &inv, &args.input).as_bytes())?;
+        outputs.wrote(path);
     }
     if let Some(path) = &args.wav {
         resynthesise(path, &inv, info.duration_s())?;
+        outputs.wrote(path);
     }
+    outputs.commit();
     print_summary(&inv, &args.input, info.duration_s());
     Ok(())
 }

@@ -22,6 +22,56 @@ pub fn load_speaker(path: Option<&PathBuf>) -> Result<Speaker, vtinv::Error> {
     })
 }
 
+/// Check every output path of a command before any work, so that a bad path is reported at
+/// once, not after a long run: each must be a file in an existing directory, and no path may be
+/// given twice (one output would replace the other).
+pub fn check_outputs(paths: &[Option<&Path>]) -> Result<(), vtinv::Error> {
+    let given: Vec<&Path> = paths.iter().flatten().copied().collect();
+    for (i, p) in given.iter().enumerate() {
+        vtinv::io::check_output_path(p)?;
+        if given[..i].contains(p) {
+            return Err(vtinv::Error::InvalidArgument(format!(
+                "{} is given for two outputs",
+                p.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The output files a command has written so far. Each is written atomically on its own; if
+/// the command fails before [`Outputs::commit`] (a later output cannot be made or written),
+/// dropping this removes the ones already written, so a failed command leaves none of its
+/// outputs behind.
+#[derive(Default)]
+pub struct Outputs {
+    written: Vec<PathBuf>,
+    committed: bool,
+}
+
+impl Outputs {
+    pub fn wrote(&mut self, path: &Path) {
+        self.written.push(path.to_path_buf());
+    }
+    pub fn commit(mut self) {
+        self.committed = true;
+    }
+}
+
+impl Drop for Outputs {
+    fn drop(&mut self) {
+        if self.committed {
+            return;
+        }
+        for p in &self.written {
+            // Regular files only: never remove a device or FIFO written in place.
+            if std::fs::symlink_metadata(p).is_ok_and(|m| m.is_file()) {
+                let _ = std::fs::remove_file(p);
+            }
+        }
+    }
+}
+
 /// Write a value as one JSON document, atomically.
 pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), vtinv::Error> {
     write_atomic(path, |w| -> Result<(), vtinv::Error> {

@@ -117,6 +117,12 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
             args.sample_rate
         )));
     }
+    super::check_outputs(&[
+        args.out.as_deref(),
+        args.svg.as_deref(),
+        args.wav.as_deref(),
+        args.area.as_deref(),
+    ])?;
     let speaker = super::load_speaker(args.speaker.as_ref())?;
     let model = Model::new(&speaker)?;
     let grid = TractGrid::new(&model, &TractSettings::for_speaker(&speaker))?;
@@ -159,10 +165,13 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
         .last()
         .map(|f| f.formants_hz.clone())
         .unwrap_or_default();
+    // The synthesis for --wav can still fail after --svg and --area are written.
+    let mut outputs = super::Outputs::default();
     if let Some(path) = &args.svg {
         let title = format!("{} after {:.3} s", args.activation, sim.time());
         let picture = picture(&model, sim.positions(), &tracts, &title)?;
         vtinv::io::write_bytes_atomic(path, picture.as_bytes())?;
+        outputs.wrote(path);
     }
     if let Some(path) = &args.area {
         let mut text = String::from("time_s,section,length_cm,area_cm2\n");
@@ -175,6 +184,7 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
             }
         }
         vtinv::io::write_bytes_atomic(path, text.as_bytes())?;
+        outputs.wrote(path);
     }
     if let Some(path) = &args.wav {
         let synthesis = SynthesisSettings {
@@ -185,6 +195,7 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
         let mut samples = synthesize(&tracts, &|_| f0, sim.time(), &synthesis)?;
         normalize_peak(&mut samples, 0.9);
         write_wav(path, &samples, args.sample_rate)?;
+        outputs.wrote(path);
     }
     if let Some(path) = &args.out {
         let run = Run {
@@ -198,6 +209,7 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
         };
         super::write_json(path, &run)?;
     }
+    outputs.commit();
     let p = model.named_points(sim.positions());
     let r = model.named_points(&model.body.rest);
     println!(

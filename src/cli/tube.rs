@@ -40,6 +40,7 @@ pub fn run(args: TubeArgs) -> Result<(), vtinv::Error> {
             args.max_freq
         )));
     }
+    super::check_outputs(&[args.spectrum.as_deref()])?;
     let af = AreaFunction::read_csv(&args.areas)?;
     let settings = if args.lossless {
         TransferSettings::lossless()

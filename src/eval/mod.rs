@@ -69,6 +69,18 @@ pub enum EvalError {
         column: usize,
         value: String,
     },
+    /// A coordinate no pellet can have (1 m or more from the incisor), other than the missing
+    /// code.
+    #[error(
+        "{path}:{line}: column {column}: {value} um is outside the XRMB range (|value| < 1000000 \
+         um; 1000000 marks missing data in a .txy)"
+    )]
+    CoordinateRange {
+        path: PathBuf,
+        line: usize,
+        column: usize,
+        value: i64,
+    },
     /// Frame times that do not increase.
     #[error(
         "{path}:{line}: frame time {time_us} us does not increase (previous {previous_us} us)"

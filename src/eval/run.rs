@@ -41,6 +41,11 @@ use crate::model::Model;
 /// warning, s.
 pub const DURATION_TOLERANCE_S: f64 = 0.05;
 
+/// Largest |time| of an `invert --out` frame that is read (s).
+const MAX_ESTIMATE_TIME_S: f64 = 1e6;
+/// Largest |coordinate| of an `invert --out` point that is read (mm): 1 m, as in XRMB files.
+const MAX_ESTIMATE_COORD_MM: f64 = 1000.0;
+
 /// An estimate to score, in the **model frame** (cm, s).
 #[derive(Debug, Clone, Default)]
 pub struct Estimate {
@@ -135,11 +140,27 @@ impl Estimate {
             )));
         }
         let times: Vec<f64> = f.frames.iter().map(|f| f.time_s).collect();
-        if times.iter().any(|t| !t.is_finite()) || times.windows(2).any(|w| w[1] <= w[0]) {
+        // Bounds: beyond them a value is corruption, and would reach the scores as inf or NaN.
+        if times.iter().any(|t| !(t.abs() <= MAX_ESTIMATE_TIME_S))
+            || times.windows(2).any(|w| w[1] <= w[0])
+        {
             return Err(EvalError::Score(format!(
-                "{}: frame times must be finite and increasing",
+                "{}: frame times must be increasing, within {MAX_ESTIMATE_TIME_S} s",
                 path.display()
             )));
+        }
+        for (i, fr) in f.frames.iter().enumerate() {
+            for (name, p) in fr.points_mm.iter().flatten() {
+                if !p.iter().all(|v| v.abs() < MAX_ESTIMATE_COORD_MM) {
+                    return Err(EvalError::Score(format!(
+                        "{}: frame {i}: point {name} ({}, {}) mm is more than \
+                         {MAX_ESTIMATE_COORD_MM} mm from the incisor",
+                        path.display(),
+                        p[0],
+                        p[1]
+                    )));
+                }
+            }
         }
         let pts: Vec<Option<&BTreeMap<String, [f64; 2]>>> =
             f.frames.iter().map(|f| f.points_mm.as_ref()).collect();

@@ -8,7 +8,8 @@
 //!
 //! Reading is tolerant of: tabs or spaces between columns, trailing whitespace, CRLF line ends,
 //! blank lines at the end, a UTF-8 byte-order mark. It is strict about: the column count (17), integer syntax, strictly
-//! increasing times, blank lines inside the data, and an empty file; every error names the line
+//! increasing times, blank lines inside the data, coordinates of 1 m or more (other than the
+//! missing code; the writer refuses them too), and an empty file; every error names the line
 //! number (1-based).
 //!
 //! ## `PAL.DAT`, `PHA.DAT` (one each per speaker)
@@ -145,6 +146,27 @@ fn data_lines(text: &str) -> Vec<(usize, &str)> {
     lines
 }
 
+/// A coordinate (µm): beyond ±1 m it is no pellet or palate position but a corrupted value,
+/// which would otherwise reach the alignment and the scores as a huge number.
+/// The missing code is allowed in `.txy` columns only (it means nothing in an outline).
+fn check_coordinate(
+    path: &Path,
+    line: usize,
+    column: usize,
+    v: i64,
+    missing_allowed: bool,
+) -> Result<i64, EvalError> {
+    if !(missing_allowed && v == MISSING) && v.unsigned_abs() >= MISSING as u64 {
+        return Err(EvalError::CoordinateRange {
+            path: path.to_path_buf(),
+            line,
+            column,
+            value: v,
+        });
+    }
+    Ok(v)
+}
+
 fn parse_int(path: &Path, line: usize, column: usize, s: &str) -> Result<i64, EvalError> {
     // Integers only: optional sign and digits (no decimal point, no exponent).
     let digits = s.strip_prefix(['-', '+']).unwrap_or(s);
@@ -191,6 +213,9 @@ pub fn parse_txy(text: &str, path: &Path) -> Result<Txy, EvalError> {
         for tok in l.split_ascii_whitespace() {
             if n < TXY_COLUMNS {
                 vals[n] = parse_int(path, line, n + 1, tok)?;
+                if n > 0 {
+                    check_coordinate(path, line, n + 1, vals[n], true)?;
+                }
             }
             n += 1;
         }
@@ -240,7 +265,8 @@ fn parse_points(text: &str, path: &Path) -> Result<Vec<Point>, EvalError> {
     let mut vals: Vec<(usize, i64)> = Vec::new();
     for (line, l) in data_lines(text) {
         for (c, tok) in l.split_ascii_whitespace().enumerate() {
-            vals.push((line, parse_int(path, line, c + 1, tok)?));
+            let v = parse_int(path, line, c + 1, tok)?;
+            vals.push((line, check_coordinate(path, line, c + 1, v, false)?));
         }
     }
     if vals.len() % 2 == 1 {
