@@ -2,7 +2,8 @@
 //!
 //! Every output file is written to a temporary file in the same directory and renamed into
 //! place only when complete, so an interrupted or failed command never leaves a half-written
-//! file that looks valid.
+//! file that looks valid. A symlink is followed (its target is replaced); a device or FIFO
+//! (`/dev/stdout`, a pipe) is written in place.
 
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};

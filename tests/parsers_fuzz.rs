@@ -751,8 +751,11 @@ fn measured_txy() -> vtinv::eval::Txy {
     parse_txy(&s, Path::new("m.txy")).unwrap()
 }
 
-fn model_palate() -> &'static (Vec<[f64; 2]>, Vec<[f64; 2]>) {
-    static P: OnceLock<(Vec<[f64; 2]>, Vec<[f64; 2]>)> = OnceLock::new();
+/// The model's palate and posterior pharyngeal wall (cm).
+type Outlines = (Vec<[f64; 2]>, Vec<[f64; 2]>);
+
+fn model_palate() -> &'static Outlines {
+    static P: OnceLock<Outlines> = OnceLock::new();
     P.get_or_init(|| {
         let fwd = vtinv::codebook::ModelForward::new(&Speaker::default_male()).unwrap();
         vtinv::eval::model_palate(&fwd.model)
@@ -1105,5 +1108,47 @@ fn regress_failed_command_leaves_no_earlier_output() {
             .filter(|n| n != "empty.wav")
             .collect();
         assert!(left.is_empty(), "left behind: {left:?}");
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// --speaker JSON
+
+/// Replace the `k`-th number of a JSON value (depth first) by `v`; returns the numbers seen.
+fn replace_number(v: &mut serde_json::Value, k: &mut usize, with: &serde_json::Value) {
+    match v {
+        serde_json::Value::Number(_) => {
+            if *k == 0 {
+                *v = with.clone();
+            }
+            *k = k.wrapping_sub(1);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(|x| replace_number(x, k, with)),
+        serde_json::Value::Object(o) => o.values_mut().for_each(|x| replace_number(x, k, with)),
+        _ => {}
+    }
+}
+
+proptest! {
+    #![proptest_config(config(60))]
+
+    /// A speaker file with numbers replaced by zeros, negatives, huge or tiny values: refused
+    /// with a message or built into a model, never a panic.
+    #[test]
+    fn speaker_json_mutations_never_panic(
+        edits in proptest::collection::vec(
+            (0usize..465, proptest::sample::select(&[0.0, -1.0, 1e300, -1e300, 1e-300, 1e6, 0.5][..])),
+            1..4,
+        ),
+    ) {
+        let mut v: serde_json::Value =
+            serde_json::from_str(vtinv::model::speaker::DEFAULT_SPEAKER_JSON).unwrap();
+        for (k, x) in edits {
+            let mut k = k;
+            replace_number(&mut v, &mut k, &serde_json::json!(x));
+        }
+        if let Ok(sp) = Speaker::from_json(&v.to_string()) {
+            let _ = vtinv::model::Model::new(&sp);
+        }
     }
 }
