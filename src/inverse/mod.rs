@@ -9,8 +9,9 @@
 //!    candidates.
 //! 2. **Initial path** ([`candidates::best_path`]): dynamic programming over frames and
 //!    candidates; cost = relative formant misfit (F1-F4 weighted, under the candidate's
-//!    reading) + a price on the jump of the articulatory points (T1-T4, MNI, mm) between
-//!    consecutive frames. The refinement fits each frame as its path entry reads it
+//!    reading) + an effort prior (sum of squared activations: among shapes the formants do
+//!    not tell apart, the least effort) + a price on the jump of the articulatory points
+//!    (T1-T4, MNI, mm) between consecutive frames. The refinement fits each frame as its path entry reads it
 //!    ([`candidates::read_track`]).
 //! 3. **Refinement** ([`refine`]): along the path, each frame's activations are refined by
 //!    Gauss-Newton steps with the real model. The formant Jacobian comes from implicit
@@ -82,6 +83,15 @@ pub struct InversionSettings {
     /// Price of the articulatory jump between consecutive frames in the initial path, per
     /// mm² of mean squared displacement of T1-T4 and MNI.
     pub jump_weight_per_mm2: f64,
+    /// Effort prior of the initial path: added to each candidate's cost, times the sum of
+    /// its squared activations. The formants do not decide the shape; among candidates
+    /// that explain a frame about equally well, this prefers the least muscular effort
+    /// (minimum effort as in models of speech motor control). Measured in session 6 (see
+    /// README "Results"), 0 -> 2e-2: static T1-T4 error on the tuning sequences 3.13 ->
+    /// 2.44 mm (1e-2 to 5e-2 all within 0.1 mm of that; 0.1 worse), on the held-out round
+    /// trip 2.26 / 2.83 -> 2.23 / 1.17 mm; the evaluation's mean r 0.62 -> 0.73, RMSE 2.10 ->
+    /// 1.85 mm; arctic_a0007 static F1/F2 misfit 6.7 / 8.5 -> 7.1 / 8.9 % (slightly worse).
+    pub path_effort_weight: f64,
     /// Formant cost (weighted squared relative misfit) above which a candidate counts as
     /// not explaining the frame; a frame none of whose candidates explains it is an
     /// outlier (see [`candidates::frame_candidates`]).
@@ -124,6 +134,17 @@ pub struct InversionSettings {
     /// dynamic T1-T4 error a-i-a 3.70 -> 3.62 mm, e-o 4.27 -> 4.21 mm, dynamic F1 misfit
     /// 7.5 -> 8.6 % and 5.8 -> 6.2 %. Not the default (F1 worse).
     pub dynamic_hold_refinements: usize,
+    /// The dynamic re-simulation takes the static MAP at each target instant as that
+    /// target's feed-forward activation ([`crate::control::TimedTarget::feedforward`])
+    /// instead of solving a hold for the control points (the static MAP's equilibrium is on
+    /// the targets by construction). Off by default. Measured in session 6: it saves the
+    /// holds' static solves (CPU time of `invert` on arctic_a0007 3.99 -> 2.96 s) with the
+    /// same re-simulated misfit there (28.2 / 20.9 / 13.6 % vs 28.5 / 21.0 / 13.6 %), but the
+    /// round trip's dynamic T1-T4 error is worse (held out 2.75 / 2.37 vs 2.32 / 2.30 mm,
+    /// tuning 2.90 vs 2.75 mm): at the controller's gain the tongue points' feedback through
+    /// a pattern with opposing muscles (GGp and IL) swings the tongue by up to 2.6 mm around
+    /// the target (`tests/control_feedforward.rs`).
+    pub dynamic_feedforward: bool,
     /// Speaker normalisation: the measured formants are divided by this factor before they
     /// are matched (a uniform vocal-tract length factor: the speaker's tract is the model's
     /// divided by it). `None`: estimated per recording in [[`SCALE_RANGE`]] (see
@@ -145,6 +166,7 @@ impl Default for InversionSettings {
             candidates: 200,
             formant_weights: [1.0, 1.0, 0.5, 0.25],
             jump_weight_per_mm2: 1e-2,
+            path_effort_weight: 2e-2,
             outlier_cost: 2e-2,
             relabel_penalty: 5e-3,
             gauss_newton_steps: 4,
@@ -158,6 +180,7 @@ impl Default for InversionSettings {
             block_frames: 20,
             dynamic_iterations: 1,
             dynamic_hold_refinements: crate::control::HoldSettings::default().refinements,
+            dynamic_feedforward: false,
             formant_scale: Some(1.0),
         }
     }
@@ -179,6 +202,7 @@ impl InversionSettings {
         }
         for (v, name) in [
             (self.jump_weight_per_mm2, "jump weight"),
+            (self.path_effort_weight, "path effort weight"),
             (self.lambda_previous, "continuity weight"),
             (self.lambda_effort, "effort weight"),
             (self.lambda_anchor_per_mm2, "anchor weight"),
