@@ -23,3 +23,27 @@ pub enum Error {
     #[error("invalid argument: {0}")]
     InvalidArgument(String),
 }
+
+/// A number for an error message: as given when it is of everyday size, in scientific
+/// notation otherwise (`1e300` is not printed as 301 digits).
+pub fn compact_number(v: f64) -> String {
+    if v.is_finite() && v != 0.0 && !(1e-4..1e7).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::compact_number;
+
+    #[test]
+    fn huge_and_tiny_numbers_are_short() {
+        assert_eq!(compact_number(1e300), "1e300");
+        assert_eq!(compact_number(-2.5e-9), "-2.5e-9");
+        assert_eq!(compact_number(5000.0), "5000");
+        assert_eq!(compact_number(0.0), "0");
+        assert_eq!(compact_number(f64::NAN), "NaN");
+    }
+}

@@ -937,6 +937,30 @@ fn regress_txy_coordinate_out_of_range() {
     assert_eq!(t.frames[0][2], None);
 }
 
+/// An area-function CSV with a 1e300 cm section (or a huge area) was accepted by `vtinv tube`;
+/// now it is refused with the bound and a short number in the message.
+#[test]
+fn regress_area_csv_absurd_section() {
+    for (csv, expect) in [
+        ("length_cm,area_cm2\n1e300,2\n", "got 1e300"),
+        ("length_cm,area_cm2\n0.5,1e9\n", "got 1e9"),
+        ("length_cm,area_cm2\n150,2\n", "(0, 100] cm"),
+    ] {
+        let e = AreaFunction::from_csv_str(csv).unwrap_err().to_string();
+        assert!(e.contains(expect) && e.contains("line 2"), "{e}");
+    }
+    assert!(AreaFunction::from_csv_str("length_cm,area_cm2\n100,1000\n").is_ok());
+}
+
+/// Settings errors print huge numbers short (`--max-formant 1e300` printed 301 digits).
+#[test]
+fn regress_settings_message_numbers_are_short() {
+    let mut s = vtinv::analysis::AnalysisSettings::default();
+    s.formant.max_formant_hz = 1e300;
+    let e = s.analysis_rate_hz(16000).unwrap_err().to_string();
+    assert!(e.contains("1e300 Hz") && e.len() < 200, "{e}");
+}
+
 /// The same for `PAL.DAT` / `PHA.DAT`, where even the missing code is no outline point.
 #[test]
 fn regress_pal_coordinate_out_of_range() {

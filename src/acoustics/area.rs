@@ -7,6 +7,11 @@
 
 use std::path::Path;
 
+/// Largest section length a CSV area function may give (cm).
+pub const MAX_SECTION_LENGTH_CM: f64 = 100.0;
+/// Largest section area a CSV area function may give (cm²).
+pub const MAX_SECTION_AREA_CM2: f64 = 1000.0;
+
 use super::AcousticsError;
 
 /// One cylindrical section of a tube.
@@ -278,19 +283,23 @@ impl AreaFunction {
             match parsed {
                 Some((length, area)) => {
                     let section = sections.len();
-                    if !length.is_finite() || length <= 0.0 {
+                    // Bounds far beyond any vocal tract: they catch unit mistakes (m, mm²)
+                    // and corrupt numbers without limiting real or synthetic tubes.
+                    if !length.is_finite() || length <= 0.0 || length > MAX_SECTION_LENGTH_CM {
                         return Err(AcousticsError::Csv {
                             line: line_no,
                             message: format!(
-                                "section {section}: length must be > 0 cm, got {length}"
+                                "section {section}: length must be in (0, {MAX_SECTION_LENGTH_CM}] cm, got {}",
+                                crate::error::compact_number(length)
                             ),
                         });
                     }
-                    if !area.is_finite() || area < 0.0 {
+                    if !area.is_finite() || !(0.0..=MAX_SECTION_AREA_CM2).contains(&area) {
                         return Err(AcousticsError::Csv {
                             line: line_no,
                             message: format!(
-                                "section {section}: area must be >= 0 cm^2, got {area}"
+                                "section {section}: area must be in [0, {MAX_SECTION_AREA_CM2}] cm^2, got {}",
+                                crate::error::compact_number(area)
                             ),
                         });
                     }

@@ -42,6 +42,7 @@ pub mod testsignal;
 pub mod viterbi;
 pub mod wav;
 
+use crate::error::compact_number;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -143,13 +144,13 @@ impl AnalysisSettings {
         if !(f.max_formant_hz.is_finite() && f.max_formant_hz >= 1000.0) {
             return bad(format!(
                 "max formant {} Hz: must be at least 1000 Hz",
-                f.max_formant_hz
+                compact_number(f.max_formant_hz)
             ));
         }
         if !(f.time_step_s.is_finite() && f.time_step_s >= 1e-4 && f.time_step_s <= 1.0) {
             return bad(format!(
                 "time step {} s: must be in [0.0001, 1] s",
-                f.time_step_s
+                compact_number(f.time_step_s)
             ));
         }
         if !(f.window_length_s.is_finite()
@@ -158,7 +159,7 @@ impl AnalysisSettings {
         {
             return bad(format!(
                 "window length {} s: must be in [0.002, 0.5] s",
-                f.window_length_s
+                compact_number(f.window_length_s)
             ));
         }
         if !(1..=10).contains(&f.num_formants) {
@@ -181,19 +182,21 @@ impl AnalysisSettings {
         {
             return bad(format!(
                 "F0 range {}-{} Hz: need 20 <= min < max",
-                p.f0_min_hz, p.f0_max_hz
+                compact_number(p.f0_min_hz),
+                compact_number(p.f0_max_hz)
             ));
         }
         if !(p.lowpass_hz.is_finite() && p.lowpass_hz > p.f0_max_hz) {
             return bad(format!(
                 "pitch low-pass {} Hz must be above the F0 max",
-                p.lowpass_hz
+                compact_number(p.lowpass_hz)
             ));
         }
         if p.f0_max_hz > f.max_formant_hz / 2.0 {
             return bad(format!(
                 "F0 max {} Hz is too high for the analysis rate (max formant {} Hz)",
-                p.f0_max_hz, f.max_formant_hz
+                compact_number(p.f0_max_hz),
+                compact_number(f.max_formant_hz)
             ));
         }
         let t = &f.tracker;
@@ -275,7 +278,7 @@ impl AnalysisSettings {
         if self.formant.max_formant_hz > nyquist {
             return Err(AnalysisError::InvalidSettings(format!(
                 "max formant {} Hz is above the recording's Nyquist frequency {nyquist} Hz",
-                self.formant.max_formant_hz
+                compact_number(self.formant.max_formant_hz)
             )));
         }
         Ok(((2.0 * self.formant.max_formant_hz).round() as u32).min(input_rate_hz))
