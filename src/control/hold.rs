@@ -80,7 +80,9 @@ fn box_least_squares(a: &[Vec<f64>], b: &[f64], allowed: &[bool], lambda: f64) -
     /// Sweeps of coordinate descent (far more than the few dozen needed at these sizes).
     const SWEEPS: usize = 100;
     let n = allowed.len();
-    let mut g = vec![vec![0.0; n]; n];
+    // Normal equations in one row-major buffer (rows as slices: no per-row allocation or
+    // double indirection in the sweeps); same sums in the same order.
+    let mut g = vec![0.0; n * n];
     let mut h = vec![0.0; n];
     for (row, &br) in a.iter().zip(b) {
         for j in 0..n {
@@ -88,8 +90,9 @@ fn box_least_squares(a: &[Vec<f64>], b: &[f64], allowed: &[bool], lambda: f64) -
                 continue;
             }
             h[j] += row[j] * br;
-            for k in 0..n {
-                g[j][k] += row[j] * row[k];
+            let gj = &mut g[j * n..(j + 1) * n];
+            for (gjk, &rk) in gj.iter_mut().zip(&row[..n]) {
+                *gjk += row[j] * rk;
             }
         }
     }
@@ -100,13 +103,14 @@ fn box_least_squares(a: &[Vec<f64>], b: &[f64], allowed: &[bool], lambda: f64) -
             if !allowed[j] {
                 continue;
             }
+            let gj = &g[j * n..(j + 1) * n];
             let mut s = h[j];
-            for k in 0..n {
+            for (k, (&gjk, &xk)) in gj.iter().zip(&x).enumerate() {
                 if k != j {
-                    s -= g[j][k] * x[k];
+                    s -= gjk * xk;
                 }
             }
-            let new = (s / (g[j][j] + lambda)).clamp(0.0, 1.0);
+            let new = (s / (gj[j] + lambda)).clamp(0.0, 1.0);
             change = change.max((new - x[j]).abs());
             x[j] = new;
         }

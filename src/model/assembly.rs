@@ -227,9 +227,11 @@ impl MatrixValues {
         let base = slot.base as usize;
         let stride = slot.stride as usize;
         for v in 0..3 {
-            let col = base + v * stride;
+            // One bounds check per column instead of one per entry (the hottest loop of an
+            // assembly); same operations in the same order.
+            let col = &mut self.values[base + v * stride..][..3];
             for u in 0..3 {
-                self.values[col + u] += sign_a[u] * m[(u, v)] * sign_b[v];
+                col[u] += sign_a[u] * m[(u, v)] * sign_b[v];
             }
         }
     }

@@ -11,7 +11,7 @@ use std::collections::BTreeSet;
 use nalgebra::Matrix3;
 
 use super::assembly::{BlockSlot, DofMap, MatrixValues, Pattern, SpdSolver};
-use super::contact::signed_distance;
+use super::contact::WallIndex;
 use super::mesh::{Body, Fibre, RAYS, RINGS, TONGUE_NODES, V2, V3};
 use super::params;
 use super::volume::{hex_volume_gradient, hex_volume_hessian};
@@ -189,17 +189,18 @@ impl ForceSink for ReducedForces<'_> {
     #[inline]
     fn add(&mut self, node: usize, f: V3) {
         let t = self.dofs.target[node];
-        let r = 3 * t.reduced;
-        self.out[r] += f.x;
-        self.out[r + 1] += f.y;
-        self.out[r + 2] += t.z_sign * f.z;
+        // One bounds check for the three entries.
+        let o = &mut self.out[3 * t.reduced..][..3];
+        o[0] += f.x;
+        o[1] += f.y;
+        o[2] += t.z_sign * f.z;
     }
     #[inline]
     fn add_at(&mut self, _: usize, t: &ReducedTarget, f: V3) {
-        let r = t.index;
-        self.out[r] += f.x;
-        self.out[r + 1] += f.y;
-        self.out[r + 2] += t.z_sign * f.z;
+        let o = &mut self.out[t.index..][..3];
+        o[0] += f.x;
+        o[1] += f.y;
+        o[2] += t.z_sign * f.z;
     }
 }
 
@@ -390,6 +391,8 @@ pub struct System {
     all_elements: ElementSet,
     /// None when the body is not exactly mirror-symmetric.
     half_elements: Option<ElementSet>,
+    /// `body.walls` prepared for the contact distance queries.
+    walls: [WallIndex; 3],
 }
 
 impl System {
@@ -531,6 +534,7 @@ impl System {
             first_segment,
             all_elements,
             half_elements,
+            walls: body.walls.each_ref().map(WallIndex::new),
         }
     }
 
@@ -897,9 +901,8 @@ impl System {
         // cannot reach the shell before the surface does).
         let plane_size = RAYS * RINGS;
         for &(n, w) in &elements.contact_nodes {
-            let wall = &body.walls[n / plane_size];
             let p = V2::new(x[n].x, x[n].y);
-            let (dist, normal) = signed_distance(wall, p);
+            let (dist, normal) = self.walls[n / plane_size].signed_distance(p);
             let depth = params::CONTACT_MARGIN - dist;
             if depth > 0.0 {
                 diag.contacts += w as usize;
@@ -965,7 +968,18 @@ impl System {
             if f.muscle != muscle {
                 continue;
             }
-            let pts: Vec<V3> = f.anchors.iter().map(|a| a.position(x)).collect();
+            // Anchor positions on the stack (no allocation per unit) unless the unit is long.
+            let mut buf = [V3::zeros(); 16];
+            let heap: Vec<V3>;
+            let pts: &[V3] = if f.anchors.len() <= buf.len() {
+                for (p, a) in buf.iter_mut().zip(&f.anchors) {
+                    *p = a.position(x);
+                }
+                &buf[..f.anchors.len()]
+            } else {
+                heap = f.anchors.iter().map(|a| a.position(x)).collect();
+                &heap
+            };
             let length: f64 = pts.windows(2).map(|p| (p[1] - p[0]).norm()).sum();
             let (sigma, _) = params::force_length((length - f.rest_length) / f.rest_length);
             let tension = params::ACTIVE_GAIN * f.weight * sigma;
@@ -1011,13 +1025,22 @@ impl System {
             let v0 = body.rest_volumes[j];
             e += w * 0.5 * params::VOLUME_BULK_MODULUS / v0 * (vol - v0) * (vol - v0);
         }
+        let mut pts = [V3::zeros(); 16];
         for &(fi, w) in &elements.fibres {
             let f = &body.fibres[fi];
-            let length: f64 = f
-                .anchors
-                .windows(2)
-                .map(|w| (w[1].position(x) - w[0].position(x)).norm())
-                .sum();
+            // Each anchor's position once (not once per adjacent segment); same sum.
+            let length: f64 = if f.anchors.len() <= pts.len() {
+                let pts = &mut pts[..f.anchors.len()];
+                for (p, a) in pts.iter_mut().zip(&f.anchors) {
+                    *p = a.position(x);
+                }
+                pts.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+            } else {
+                f.anchors
+                    .windows(2)
+                    .map(|w| (w[1].position(x) - w[0].position(x)).norm())
+                    .sum()
+            };
             let stretch = length - f.rest_length;
             if f.muscle == usize::MAX {
                 e += w * 0.5 * params::LINK_STIFFNESS * f.weight * stretch * stretch;
@@ -1036,7 +1059,7 @@ impl System {
         }
         let plane_size = RAYS * RINGS;
         for &(n, w) in &elements.contact_nodes {
-            let (dist, _) = signed_distance(&body.walls[n / plane_size], V2::new(x[n].x, x[n].y));
+            let (dist, _) = self.walls[n / plane_size].signed_distance(V2::new(x[n].x, x[n].y));
             let depth = params::CONTACT_MARGIN - dist;
             if depth > 0.0 {
                 e += w * 0.5 * params::CONTACT_STIFFNESS * depth * depth;
