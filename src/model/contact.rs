@@ -27,10 +27,6 @@ pub fn signed_distance(wall: &Wall, p: V2) -> (f64, V2) {
     finish(pts, p, dist2, i, s, c)
 }
 
-/// Most segments a [`WallIndex`] prunes with its stack buffer (longer walls fall back to
-/// [`signed_distance`]).
-const MAX_INDEXED_SEGMENTS: usize = 64;
-
 /// One wall segment with the quantities [`signed_distance`] derives from its end points.
 #[derive(Debug, Clone, Copy)]
 struct IndexedSegment {
@@ -51,7 +47,7 @@ struct IndexedSegment {
 pub struct WallIndex {
     wall: Wall,
     segments: Vec<IndexedSegment>,
-    /// Every point finite and few enough segments for the pruned search.
+    /// Every point finite (and at least one segment): the pruned search applies.
     pruned: bool,
 }
 
@@ -72,9 +68,7 @@ impl WallIndex {
                 }
             })
             .collect();
-        let pruned = !segments.is_empty()
-            && segments.len() <= MAX_INDEXED_SEGMENTS
-            && pts.iter().all(|p| p.x.is_finite() && p.y.is_finite());
+        let pruned = !segments.is_empty() && pts.iter().all(|p| p.x.is_finite() && p.y.is_finite());
         WallIndex {
             wall: wall.clone(),
             segments,
@@ -88,19 +82,19 @@ impl WallIndex {
             return signed_distance(&self.wall, p);
         }
         let segs = &self.segments;
-        // Squared distance from p to each segment's bounding box: a lower bound of its
-        // distance to the segment.
-        let mut bound = [0.0f64; MAX_INDEXED_SEGMENTS];
-        let mut first = 0;
-        // Plain comparisons rather than `f64::max`: every value is finite here, and they
-        // compile to bare max instructions without the NaN handling.
+        // Squared distance from p to a segment's bounding box: a lower bound of its distance
+        // to the segment. Plain comparisons rather than `f64::max`: every value is finite
+        // here, and they compile to bare max instructions without the NaN handling.
         let larger = |a: f64, b: f64| if a > b { a } else { b };
-        let mut nearest = f64::INFINITY;
-        for (i, g) in segs.iter().enumerate() {
+        let bound = |g: &IndexedSegment| {
             let dx = larger(larger(g.lo.x - p.x, p.x - g.hi.x), 0.0);
             let dy = larger(larger(g.lo.y - p.y, p.y - g.hi.y), 0.0);
-            let b = dx * dx + dy * dy;
-            bound[i] = b;
+            dx * dx + dy * dy
+        };
+        let mut first = 0;
+        let mut nearest = f64::INFINITY;
+        for (i, g) in segs.iter().enumerate() {
+            let b = bound(g);
             if b < nearest {
                 nearest = b;
                 first = i;
@@ -123,7 +117,8 @@ impl WallIndex {
         for i in 0..segs.len() {
             // Skip only when the box is clearly farther than the best distance: the slack
             // covers the rounding of both computed distances (~1e-15 cm at these sizes).
-            if i == first || bound[i] > best.0 * (1.0 + 1e-6) + 1e-18 {
+            // (Recomputing the bound is cheaper than storing it.)
+            if i == first || bound(&segs[i]) > best.0 * (1.0 + 1e-6) + 1e-18 {
                 continue;
             }
             let (d2, s, c) = exact(i);
