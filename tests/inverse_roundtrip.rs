@@ -31,6 +31,10 @@ use vtinv::model::Speaker;
 /// where the formants do not decide the shape (issue 7's 1.6 mm is not met). Session 6 (effort
 /// prior of the initial path): 2.23 mm (a-i-a) and 1.17 mm (e-o); bound 3.5 -> 3.0 mm.
 const MAX_STATIC_POINT_ERROR_MM: f64 = 3.0;
+/// Mean tongue-point error (mm) of the dynamic re-simulation at most (regression bound).
+/// Session 6 measured 2.32 mm (a-i-a) and 2.30 mm (e-o) with targets commanded 0.1 s ahead
+/// (`inverse::dynamic::TARGET_LEAD_S`); with 0.04 s they were 2.86 and 3.08 mm.
+const MAX_DYNAMIC_POINT_ERROR_MM: f64 = 2.8;
 /// Median relative F1 and F2 misfit against the measured tracks at most.
 const MAX_MEDIAN_F12_MISFIT: f64 = 0.03;
 
@@ -147,6 +151,11 @@ fn inversion_of_model_generated_speech() {
             e_static / (n as f64) <= MAX_STATIC_POINT_ERROR_MM,
             "{label}: static T1-T4 error {:.2} mm",
             e_static / n as f64
+        );
+        assert!(
+            e_dyn / (n as f64) <= MAX_DYNAMIC_POINT_ERROR_MM,
+            "{label}: dynamic T1-T4 error {:.2} mm",
+            e_dyn / n as f64
         );
         assert!(
             med <= MAX_MEDIAN_F12_MISFIT,
