@@ -237,6 +237,35 @@ fn nan_and_inf_in_float_wav_are_errors() {
     ));
 }
 
+/// A WAV written to a pipe (ffmpeg, sox) carries the "unknown length" marker 0xFFFFFFFF as
+/// its RIFF and data sizes: the data runs to the end of the file, and it decodes exactly as
+/// the same audio with the sizes filled in. (Refused as truncated before session 6.)
+#[test]
+fn streamed_wav_with_unknown_length_reads_to_the_end() {
+    let samples = vowel_a(16_000);
+    let normal = pcm16(&samples, 16_000);
+    let mut streamed = normal.clone();
+    streamed[4..8].copy_from_slice(&0xFFFF_FFFFu32.to_le_bytes());
+    streamed[40..44].copy_from_slice(&0xFFFF_FFFFu32.to_le_bytes());
+    // A trailing odd byte (a partial sample frame) is ignored, as in any data chunk.
+    streamed.push(0x7f);
+    let pn = write("normal_for_streamed.wav", &normal);
+    let ps = write("streamed.wav", &streamed);
+    let (info_n, info_s) = (probe_wav(&pn).unwrap(), probe_wav(&ps).unwrap());
+    assert_eq!(info_s.frames, samples.len() as u64);
+    assert_eq!(info_s.frames, info_n.frames);
+    let (track_n, _) = analyse(&pn).unwrap();
+    let (track_s, _) = analyse(&ps).unwrap();
+    assert_eq!(track_n, track_s);
+    // A size just below the marker is a real size: still truncated.
+    let mut b = normal.clone();
+    b[40..44].copy_from_slice(&0xFFFF_FFFEu32.to_le_bytes());
+    assert!(matches!(
+        analyse(&write("almost_streamed.wav", &b)).unwrap_err(),
+        AnalysisError::Truncated { .. }
+    ));
+}
+
 #[test]
 fn huge_declared_sizes_do_not_allocate() {
     let base = pcm16(&vowel_a(16_000)[..1000], 16_000);

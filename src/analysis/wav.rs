@@ -10,7 +10,8 @@
 //! Normalisation: integer PCM is divided by `2^(bits-1)` (8-bit PCM is unsigned, offset 128),
 //! giving `[-1, 1)`; 32-bit float is taken as is. Multi-channel audio is mixed to mono (mean of
 //! the channels) unless one channel (0-based) is selected. A trailing partial sample frame in
-//! the data chunk is ignored.
+//! the data chunk is ignored. A data chunk of the streaming size 0xFFFFFFFF (the length was
+//! unknown when the header was written) holds everything to the end of the file.
 
 use std::fs::File;
 use std::io::{BufReader, Cursor, Read, Seek, SeekFrom};
@@ -21,6 +22,9 @@ use super::AnalysisError;
 /// Lowest and highest sample rates accepted (Hz).
 pub const MIN_SAMPLE_RATE_HZ: u32 = 8_000;
 pub const MAX_SAMPLE_RATE_HZ: u32 = 192_000;
+/// The data-chunk size a streaming writer leaves when it cannot seek back to fill it in
+/// (0xFFFFFFFF): the data runs to the end of the file.
+pub const STREAMING_DATA_SIZE: u64 = 0xFFFF_FFFF;
 /// At most this many channels (a sanity bound on the fmt chunk).
 pub const MAX_CHANNELS: u16 = 256;
 
@@ -251,6 +255,13 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
                     ));
                 }
                 let available = len - body;
+                // A writer that could not seek back (ffmpeg or sox writing to a pipe) leaves
+                // the "unknown length" marker: the data then runs to the end of the file.
+                let size = if size == STREAMING_DATA_SIZE {
+                    available.min(STREAMING_DATA_SIZE)
+                } else {
+                    size
+                };
                 if size > available {
                     return Err(AnalysisError::Truncated {
                         path: path.to_path_buf(),
@@ -341,7 +352,8 @@ impl WavSource {
                 path: path.to_path_buf(),
                 source,
             })?;
-        // data_len <= u32::MAX: it came from a 32-bit chunk size.
+        // data_len <= u32::MAX: it came from a 32-bit chunk size (a streamed one is capped
+        // there too).
         let header = canonical_header(&info, data_len as u32);
         let inner =
             BufReader::with_capacity(1 << 16, Cursor::new(header).chain(file.take(data_len)));
