@@ -1,6 +1,8 @@
 //! Robustness of WAV reading: every bad input gives a clear `AnalysisError` (never a panic),
 //! every supported format decodes to the same analysis.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use proptest::prelude::*;
@@ -35,23 +37,7 @@ fn wav_bytes(
     declared: Option<u32>,
     extensible: bool,
 ) -> Vec<u8> {
-    let align = channels * bits / 8;
-    let mut fmt = Vec::new();
-    fmt.extend_from_slice(&(if extensible { 0xFFFEu16 } else { tag }).to_le_bytes());
-    fmt.extend_from_slice(&channels.to_le_bytes());
-    fmt.extend_from_slice(&rate.to_le_bytes());
-    fmt.extend_from_slice(&(rate * align as u32).to_le_bytes());
-    fmt.extend_from_slice(&align.to_le_bytes());
-    fmt.extend_from_slice(&bits.to_le_bytes());
-    if extensible {
-        fmt.extend_from_slice(&22u16.to_le_bytes());
-        fmt.extend_from_slice(&bits.to_le_bytes());
-        fmt.extend_from_slice(&0u32.to_le_bytes());
-        fmt.extend_from_slice(&tag.to_le_bytes());
-        fmt.extend_from_slice(&[
-            0x00, 0x00, 0x00, 0x00, 0x10, 0x00, 0x80, 0x00, 0x00, 0xAA, 0x00, 0x38, 0x9B, 0x71,
-        ]);
-    }
+    let fmt = common::wav_fmt_chunk(tag, channels, rate, bits, extensible);
     let mut b = Vec::new();
     b.extend_from_slice(b"RIFF");
     b.extend_from_slice(&((4 + 8 + fmt.len() + 8 + data.len()) as u32).to_le_bytes());

@@ -11,6 +11,8 @@
 //! run: `FUZZ_CASES=5000 FUZZ_SEED=7 cargo test --release --test parsers_fuzz`.
 //! Inputs found by fuzzing that once crashed a reader are kept as named `regress_*` tests.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -291,23 +293,7 @@ fn wav_file(
             }
         }
     }
-    let align = channels * bits / 8;
-    let mut fmt = Vec::new();
-    fmt.extend_from_slice(&(if extensible { 0xFFFEu16 } else { tag }).to_le_bytes());
-    fmt.extend_from_slice(&channels.to_le_bytes());
-    fmt.extend_from_slice(&rate.to_le_bytes());
-    fmt.extend_from_slice(&(rate * align as u32).to_le_bytes());
-    fmt.extend_from_slice(&align.to_le_bytes());
-    fmt.extend_from_slice(&bits.to_le_bytes());
-    if extensible {
-        fmt.extend_from_slice(&22u16.to_le_bytes());
-        fmt.extend_from_slice(&bits.to_le_bytes());
-        fmt.extend_from_slice(&0u32.to_le_bytes());
-        fmt.extend_from_slice(&tag.to_le_bytes());
-        fmt.extend_from_slice(&[
-            0x00, 0x00, 0x00, 0x00, 0x10, 0x00, 0x80, 0x00, 0x00, 0xAA, 0x00, 0x38, 0x9B, 0x71,
-        ]);
-    }
+    let fmt = common::wav_fmt_chunk(tag, channels, rate, bits, extensible);
     let mut body = Vec::new();
     body.extend_from_slice(b"WAVEfmt ");
     body.extend_from_slice(&(fmt.len() as u32).to_le_bytes());
