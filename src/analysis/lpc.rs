@@ -100,12 +100,26 @@ pub fn burg(x: &[f64], order: usize, ws: &mut LpcWorkspace) -> bool {
     for m in 0..order {
         let len = n - 1 - m;
         let (f, b) = (&ws.forward[..len], &ws.backward[..len]);
-        let mut num = 0.0;
-        let mut den = 0.0;
-        for (fk, bk) in f.iter().zip(b.iter()) {
-            num += fk * bk;
-            den += fk * fk + bk * bk;
+        // Four partial sums each: one running sum waits on every addition (the frame's
+        // Burg stages were latency-bound); the order of the additions is fixed, so the
+        // result is deterministic.
+        let mut nums = [0.0f64; 4];
+        let mut dens = [0.0f64; 4];
+        let fc = f.chunks_exact(4);
+        let bc = b.chunks_exact(4);
+        let (fr, br) = (fc.remainder(), bc.remainder());
+        for (f4, b4) in fc.zip(bc) {
+            for l in 0..4 {
+                nums[l] += f4[l] * b4[l];
+                dens[l] += f4[l] * f4[l] + b4[l] * b4[l];
+            }
         }
+        for (fk, bk) in fr.iter().zip(br) {
+            nums[0] += fk * bk;
+            dens[0] += fk * fk + bk * bk;
+        }
+        let num = (nums[0] + nums[1]) + (nums[2] + nums[3]);
+        let den = (dens[0] + dens[1]) + (dens[2] + dens[3]);
         if !(den > 0.0) {
             break;
         }
@@ -504,15 +518,15 @@ fn csqrt(z: Complex64) -> Complex64 {
     }
 }
 
-/// Horner evaluation of P, P' and P''/2 at `x` and a rounding-error bound of P; `c` in
-/// ascending powers.
-fn eval_poly(c: &[Complex64], x: Complex64) -> (Complex64, Complex64, Complex64, f64) {
+/// Horner evaluation of P, P' and P''/2 at `x` and a rounding-error bound of P; `c` real, in
+/// ascending powers (an LPC polynomial and its real deflations).
+fn eval_poly(c: &[f64], x: Complex64) -> (Complex64, Complex64, Complex64, f64) {
     let deg = c.len() - 1;
-    let mut b = c[deg];
+    let mut b = Complex64::new(c[deg], 0.0);
     let mut d = Complex64::new(0.0, 0.0);
     let mut f = Complex64::new(0.0, 0.0);
     let abx = l1(x);
-    let mut err = l1(b);
+    let mut err = c[deg].abs();
     for j in (0..deg).rev() {
         f = x * f + d;
         d = x * d + b;
@@ -522,8 +536,8 @@ fn eval_poly(c: &[Complex64], x: Complex64) -> (Complex64, Complex64, Complex64,
     (b, d, f, err * f64::EPSILON)
 }
 
-/// One root of the polynomial `c` (ascending powers) by Laguerre's method from `x`.
-fn laguerre(c: &[Complex64], mut x: Complex64) -> Option<Complex64> {
+/// One root of the real polynomial `c` (ascending powers) by Laguerre's method from `x`.
+fn laguerre(c: &[f64], mut x: Complex64) -> Option<Complex64> {
     let m = (c.len() - 1) as f64;
     // Fractional steps every 10 iterations break rare limit cycles.
     const FRACTIONS: [f64; 8] = [0.5, 0.25, 0.75, 0.13, 0.38, 0.62, 0.88, 1.0];
@@ -565,43 +579,83 @@ fn laguerre(c: &[Complex64], mut x: Complex64) -> Option<Complex64> {
     (l1(b) <= 1e3 * err.max(1e-300)).then_some(x)
 }
 
+/// Whether a root found by [`laguerre`] is real (its imaginary part is rounding noise).
+fn is_real_root(x: Complex64) -> bool {
+    x.im.abs() <= 2.0 * f64::EPSILON * x.re.abs()
+}
+
 /// All roots of `z^p + a1 z^(p-1) + ... + ap` (`a = [1, a1, ..., ap]`) into `out` (length p):
-/// Laguerre on the successively deflated polynomial (the `j`-th deflation step starting
-/// from `start[j]` if given, else from 0), each root then polished on the full polynomial.
-/// Returns `false` if any root fails to converge.
+/// Laguerre on the successively deflated polynomial, each root then polished on the full
+/// polynomial. The coefficients are real, so a complex root's conjugate is a root too: it is
+/// stored beside it, and the polynomial is deflated by their real quadratic factor, which
+/// keeps the deflated polynomial real and halves the searches and the polishing. The
+/// deflation step of degree `j` starts from `start[j - 1]` if given (the previous frame's
+/// roots, stored in this same layout), else from 0. Returns `false` if any root fails to
+/// converge.
 fn laguerre_roots(a: &[f64], start: Option<&[Complex64]>, out: &mut [Complex64]) -> bool {
     let p = a.len() - 1;
     if p == 0 || p > MAX_ROOT_ORDER || out.len() != p {
         return false;
     }
     // Ascending powers: c[i] is the coefficient of z^i, i.e. a[p - i].
-    let mut full = [Complex64::new(0.0, 0.0); MAX_ROOT_ORDER + 1];
+    let mut full = [0.0f64; MAX_ROOT_ORDER + 1];
     for i in 0..=p {
-        full[i] = Complex64::new(a[p - i], 0.0);
+        full[i] = a[p - i];
     }
     let mut work = full;
-    for j in (1..=p).rev() {
+    // Slots holding the second member of a conjugate pair (not searched, not polished).
+    let mut conjugate = [false; MAX_ROOT_ORDER];
+    let mut j = p;
+    while j > 0 {
         let guess = start.map_or(Complex64::new(0.0, 0.0), |g| g[j - 1]);
         let Some(mut x) = laguerre(&work[..=j], guess) else {
             return false;
         };
-        if x.im.abs() <= 2.0 * f64::EPSILON * x.re.abs() {
+        if j == 1 || is_real_root(x) {
             x.im = 0.0;
-        }
-        out[j - 1] = x;
-        // Synthetic division by (z - x).
-        let mut b = work[j];
-        for jj in (0..j).rev() {
-            let c = work[jj];
-            work[jj] = b;
-            b = x * b + c;
+            out[j - 1] = x;
+            // Synthetic division by (z - x).
+            let mut b = work[j];
+            for jj in (0..j).rev() {
+                let c = work[jj];
+                work[jj] = b;
+                b = x.re * b + c;
+            }
+            j -= 1;
+        } else {
+            out[j - 1] = x;
+            out[j - 2] = x.conj();
+            conjugate[j - 2] = true;
+            // Division by z² - s z - t, s = 2 Re x, t = -|x|²: quotient of degree j - 2 into
+            // work[0..=j-2] (the remainder, zero up to rounding, is dropped).
+            let s = 2.0 * x.re;
+            let t = -x.norm_sqr();
+            let mut q = [0.0f64; MAX_ROOT_ORDER + 1];
+            q[j - 2] = work[j];
+            if j >= 3 {
+                q[j - 3] = work[j - 1] + s * q[j - 2];
+                for k in (0..j - 3).rev() {
+                    q[k] = work[k + 2] + s * q[k + 1] + t * q[k + 2];
+                }
+            }
+            work[..=j - 2].copy_from_slice(&q[..=j - 2]);
+            j -= 2;
         }
     }
-    for r in out.iter_mut() {
-        match laguerre(&full[..=p], *r) {
-            Some(x) => *r = x,
-            None => return false,
+    for k in 0..p {
+        if conjugate[k] {
+            continue;
         }
+        let Some(mut x) = laguerre(&full[..=p], out[k]) else {
+            return false;
+        };
+        if k >= 1 && conjugate[k - 1] {
+            if is_real_root(x) {
+                x.im = 0.0;
+            }
+            out[k - 1] = x.conj();
+        }
+        out[k] = x;
     }
     true
 }

@@ -13,8 +13,8 @@
 
 use std::sync::Arc;
 
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex;
-use rustfft::{Fft, FftPlanner};
 
 /// Settings of the F0 / voicing analysis. Defaults are Praat's "To Pitch (ac)" defaults except
 /// the F0 floor (60 Hz), the stricter voicing and silence thresholds and the low-band test.
@@ -71,15 +71,37 @@ pub struct PitchCandidate {
     pub strength: f64,
 }
 
+/// The smallest even length >= `min` with no prime factor above 5.
+fn smooth_even_len(min: usize) -> usize {
+    let is_smooth = |mut v: usize| {
+        for f in [2, 3, 5] {
+            while v % f == 0 {
+                v /= f;
+            }
+        }
+        v == 1
+    };
+    let mut len = min.max(2);
+    while len % 2 != 0 || !is_smooth(len) {
+        len += 1;
+    }
+    len
+}
+
 /// Per-frame autocorrelation pitch analysis with a precomputed window and FFT plans.
 pub(crate) struct PitchAnalyzer {
     sample_rate_hz: f64,
     window: Vec<f64>,
     window_ac: Vec<f64>,
     fft_len: usize,
-    forward: Arc<dyn Fft<f64>>,
-    inverse: Arc<dyn Fft<f64>>,
-    buffer: Vec<Complex<f64>>,
+    // Real-input transforms: the frame and the power spectrum are real, so half-length
+    // complex FFTs do the work of the full-length ones.
+    forward: Arc<dyn RealToComplex<f64>>,
+    inverse: Arc<dyn ComplexToReal<f64>>,
+    /// Time-domain buffer (the windowed frame, then the autocorrelation).
+    buffer: Vec<f64>,
+    /// Spectrum bins 0..=fft_len/2.
+    spectrum: Vec<Complex<f64>>,
     scratch: Vec<Complex<f64>>,
     normalised: Vec<f64>,
     lowpass: Vec<f64>,
@@ -105,14 +127,16 @@ impl PitchAnalyzer {
             .min(n / 3 + 1)
             .min(n - 2);
         let lag_min = ((sample_rate_hz / settings.f0_max_hz).floor() as usize).max(2);
-        let fft_len = (n + lag_max + 2).next_power_of_two();
-        let mut planner = FftPlanner::new();
+        // Any length from n + lag_max + 2 up gives the exact (non-circular) autocorrelation
+        // up to lag_max + 1; an even 5-smooth one (the FFT's fast radices) is much shorter than
+        // the next power of two (e.g. 720 instead of 1024 for 669).
+        let fft_len = smooth_even_len(n + lag_max + 2);
+        let mut planner = RealFftPlanner::<f64>::new();
         let forward = planner.plan_fft_forward(fft_len);
         let inverse = planner.plan_fft_inverse(fft_len);
-        let scratch_len = forward
-            .get_inplace_scratch_len()
-            .max(inverse.get_inplace_scratch_len());
-        let lowpass = (0..fft_len)
+        let scratch_len = forward.get_scratch_len().max(inverse.get_scratch_len());
+        // Weights of the half spectrum 0..=fft_len/2 (the other half mirrors it).
+        let lowpass = (0..=fft_len / 2)
             .map(|k| {
                 let f = k.min(fft_len - k) as f64 * sample_rate_hz / fft_len as f64;
                 let (lo, hi) = (settings.lowpass_hz, 1.5 * settings.lowpass_hz);
@@ -132,7 +156,8 @@ impl PitchAnalyzer {
             fft_len,
             forward,
             inverse,
-            buffer: vec![Complex::new(0.0, 0.0); fft_len],
+            buffer: vec![0.0; fft_len],
+            spectrum: vec![Complex::new(0.0, 0.0); fft_len / 2 + 1],
             scratch: vec![Complex::new(0.0, 0.0); scratch_len],
             normalised: vec![0.0; lag_max + 2],
             lag_min,
@@ -157,25 +182,34 @@ impl PitchAnalyzer {
             .iter_mut()
             .zip(x.iter().chain(std::iter::repeat(&0.0)))
         {
-            *slot = Complex::new(*v, 0.0);
+            *slot = *v;
         }
-        self.forward
-            .process_with_scratch(&mut self.buffer, &mut self.scratch);
-        for c in self.buffer.iter_mut() {
+        if !self.power_spectrum_autocorrelation() {
+            return vec![0.0; self.lag_max + 2];
+        }
+        let r0 = self.buffer[0];
+        (0..self.lag_max + 2)
+            .map(|k| if r0 > 0.0 { self.buffer[k] / r0 } else { 0.0 })
+            .collect()
+    }
+
+    /// `buffer` (real, zero-padded) -> its spectrum -> power -> `buffer` = the (unnormalised)
+    /// autocorrelation. `false` only if a transform refuses its buffers (never with the
+    /// planned sizes).
+    fn power_spectrum_autocorrelation(&mut self) -> bool {
+        if self
+            .forward
+            .process_with_scratch(&mut self.buffer, &mut self.spectrum, &mut self.scratch)
+            .is_err()
+        {
+            return false;
+        }
+        for c in self.spectrum.iter_mut() {
             *c = Complex::new(c.norm_sqr(), 0.0);
         }
         self.inverse
-            .process_with_scratch(&mut self.buffer, &mut self.scratch);
-        let r0 = self.buffer[0].re;
-        (0..self.lag_max + 2)
-            .map(|k| {
-                if r0 > 0.0 {
-                    self.buffer[k].re / r0
-                } else {
-                    0.0
-                }
-            })
-            .collect()
+            .process_with_scratch(&mut self.spectrum, &mut self.buffer, &mut self.scratch)
+            .is_ok()
     }
 
     /// Candidates of one frame (`frame.len() == window_len()`), strongest first, into `out`;
@@ -195,7 +229,7 @@ impl PitchAnalyzer {
             .iter_mut()
             .zip(frame[..n].iter().zip(self.window.iter()))
         {
-            *slot = Complex::new((x - mean) * w, 0.0);
+            *slot = (x - mean) * w;
         }
         // The peak in four independent running maxima (one chain of `max` waits on each
         // comparison); the maximum does not depend on the order, so it is exactly the same.
@@ -211,7 +245,7 @@ impl PitchAnalyzer {
         }
         let local_peak = peaks.iter().copied().fold(0.0f64, f64::max);
         for slot in self.buffer[n..self.fft_len].iter_mut() {
-            *slot = Complex::new(0.0, 0.0);
+            *slot = 0.0;
         }
         let relative = if global_peak > 0.0 {
             local_peak / global_peak
@@ -223,28 +257,47 @@ impl PitchAnalyzer {
         if !(local_peak > 0.0) {
             return unvoiced;
         }
-        self.forward
-            .process_with_scratch(&mut self.buffer, &mut self.scratch);
+        if self
+            .forward
+            .process_with_scratch(&mut self.buffer, &mut self.spectrum, &mut self.scratch)
+            .is_err()
+        {
+            return unvoiced;
+        }
+        // Band energies over the full spectrum: the bins strictly between DC and Nyquist
+        // stand for themselves and their mirror images.
+        let half = self.fft_len / 2;
         let (mut low, mut total) = (0.0, 0.0);
-        for (c, w) in self.buffer.iter_mut().zip(self.lowpass.iter()) {
+        for (k, (c, w)) in self
+            .spectrum
+            .iter_mut()
+            .zip(self.lowpass.iter())
+            .enumerate()
+        {
             let p = c.norm_sqr();
-            total += p;
-            low += p * w;
+            let m = if k == 0 || k == half { 1.0 } else { 2.0 };
+            total += m * p;
+            low += m * p * w;
             *c = Complex::new(p, 0.0);
         }
         if !(low >= s.min_low_band_fraction * total) {
             return unvoiced;
         }
-        self.inverse
-            .process_with_scratch(&mut self.buffer, &mut self.scratch);
-        let r0 = self.buffer[0].re;
+        if self
+            .inverse
+            .process_with_scratch(&mut self.spectrum, &mut self.buffer, &mut self.scratch)
+            .is_err()
+        {
+            return unvoiced;
+        }
+        let r0 = self.buffer[0];
         if !(r0 > 0.0) {
             return unvoiced;
         }
         for k in 0..self.normalised.len() {
             let w = self.window_ac[k];
             self.normalised[k] = if w > 1e-6 {
-                self.buffer[k].re / (r0 * w)
+                self.buffer[k] / (r0 * w)
             } else {
                 0.0
             };
@@ -280,6 +333,18 @@ impl PitchAnalyzer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fft_lengths_are_even_and_5_smooth() {
+        assert_eq!(smooth_even_len(669), 720);
+        assert_eq!(smooth_even_len(1), 2);
+        assert_eq!(smooth_even_len(1024), 1024);
+        assert_eq!(smooth_even_len(1025), 1080);
+        for min in 1..3000 {
+            let len = smooth_even_len(min);
+            assert!(len >= min && len % 2 == 0 && len <= 2 * min.max(2));
+        }
+    }
 
     #[test]
     fn pulse_train_gives_its_f0() {
