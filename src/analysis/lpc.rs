@@ -853,6 +853,102 @@ mod tests {
         assert!(!weighted_lpc(&frame[..20], 4, 25, &mut ws));
     }
 
+    /// The conjugate-pair root search against the roots a polynomial was built from, and
+    /// against the companion-matrix eigenvalues (the slow reference): pole pairs like
+    /// formants, real roots, a double real root and a close pair; cold and warm starts.
+    #[test]
+    fn laguerre_roots_match_known_roots_and_the_companion_matrix() {
+        /// Largest distance of a found root from the nearest reference root.
+        const ROOT_TOLERANCE: f64 = 1e-7;
+        let pair = |f: f64, r: f64| {
+            let z = Complex64::from_polar(r, f);
+            [z, z.conj()]
+        };
+        let cases: Vec<Vec<Complex64>> = vec![
+            [
+                pair(0.3, 0.97),
+                pair(0.9, 0.95),
+                pair(1.6, 0.9),
+                pair(2.4, 0.85),
+            ]
+            .concat(),
+            [
+                &pair(0.2, 0.99)[..],
+                &pair(1.1, 0.93),
+                &[Complex64::new(0.6, 0.0), Complex64::new(-0.4, 0.0)][..],
+                &pair(2.9, 0.7),
+            ]
+            .concat(),
+            // A double real root and two nearly coincident pairs.
+            [
+                &[Complex64::new(0.5, 0.0), Complex64::new(0.5, 0.0)][..],
+                &pair(1.0, 0.9),
+                &pair(1.0001, 0.9),
+                &[Complex64::new(-0.8, 0.0)][..],
+            ]
+            .concat(),
+        ];
+        for roots in cases {
+            // Expand prod (z - r) into [1, a1, ..., ap] (descending powers).
+            let mut poly = vec![Complex64::new(1.0, 0.0)];
+            for r in &roots {
+                let mut next = vec![Complex64::new(0.0, 0.0); poly.len() + 1];
+                for (i, c) in poly.iter().enumerate() {
+                    next[i] += c;
+                    next[i + 1] -= c * r;
+                }
+                poly = next;
+            }
+            let a: Vec<f64> = poly.iter().map(|c| c.re).collect();
+            let p = a.len() - 1;
+            let mut cold = vec![Complex64::new(0.0, 0.0); p];
+            assert!(laguerre_roots(&a, None, &mut cold));
+            let mut warm = vec![Complex64::new(0.0, 0.0); p];
+            assert!(laguerre_roots(&a, Some(&cold), &mut warm));
+            let mut companion = DMatrix::<f64>::zeros(p, p);
+            for j in 0..p {
+                companion[(0, j)] = -a[j + 1];
+            }
+            for i in 1..p {
+                companion[(i, i - 1)] = 1.0;
+            }
+            let eig: Vec<Complex64> = companion
+                .try_schur(1e-14, 1000)
+                .expect("Schur form")
+                .complex_eigenvalues()
+                .iter()
+                .map(|z| Complex64::new(z.re, z.im))
+                .collect();
+            // A double root is only determined to about the square root of the rounding
+            // error; compare multiset-wise with a tolerance that allows for it.
+            let tol = |r: &Complex64| {
+                let double = roots.iter().filter(|q| (*q - r).norm() < 1e-3).count() > 1;
+                if double {
+                    1e-6
+                } else {
+                    ROOT_TOLERANCE
+                }
+            };
+            for found in [&cold, &warm, &eig] {
+                let mut used = vec![false; p];
+                for r in &roots {
+                    let (k, d) = found
+                        .iter()
+                        .enumerate()
+                        .filter(|(k, _)| !used[*k])
+                        .map(|(k, z)| (k, (z - r).norm()))
+                        .fold((0, f64::INFINITY), |b, c| if c.1 < b.1 { c } else { b });
+                    assert!(d < tol(r), "root {r} found as {:?} ({d})", found[k]);
+                    used[k] = true;
+                }
+            }
+            // Conjugate pairs are stored as pairs: every complex root has its conjugate.
+            for z in cold.iter().filter(|z| z.im != 0.0) {
+                assert!(cold.iter().any(|w| *w == z.conj()), "{cold:?}");
+            }
+        }
+    }
+
     #[test]
     fn masked_lp_on_free_decays_is_exact() {
         // Two resonances excited every 80 samples by a pulse smeared over 20 samples: the
