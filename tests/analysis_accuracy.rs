@@ -22,7 +22,11 @@ const TARGET_F1_ERROR: f64 = 0.03;
 const MAX_F2_ERROR: f64 = 0.02;
 const MAX_F3_ERROR: f64 = 0.02;
 /// Worst single vowel/F0 condition (median over its frames): no condition may be wildly off.
-const MAX_CONDITION_ERROR: [f64; 3] = [0.20, 0.10, 0.03];
+/// F1 was bounded by 20 % until session 7, which let a regression through: the closed-phase
+/// refit's guard (a 15 % limit on its F1 shift) threw the refit away exactly where it matters,
+/// /i/ and /u/ at F0 190 Hz (worst F1 19.2 %). The guard now also allows half of F0
+/// (`vtinv::analysis::engine::HARMONIC_PULL`), and the bound is tight enough to catch it.
+const MAX_CONDITION_ERROR: [f64; 3] = [0.02, 0.02, 0.02];
 /// Voiced frames of a steady synthetic vowel (edges excluded) should almost all be voiced.
 const MIN_SYNTH_VOICED: f64 = 0.9;
 /// F0 of synthetic vowels: median relative error.

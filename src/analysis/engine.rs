@@ -16,6 +16,13 @@ use rustfft::num_complex::Complex;
 use rustfft::{Fft, FftPlanner};
 use std::sync::Arc;
 
+/// A shift of the lowest resonance by up to this fraction of F0 always passes the closed-phase
+/// guard: the bias the refit removes is the pull of a formant towards its nearest harmonic,
+/// which is at most half the harmonic spacing away. At high F0 that exceeds
+/// [`FormantSettings::closed_phase_max_shift`] of a low F1 (F1 270 Hz at F0 190 Hz: the
+/// energy-weighted fit is 19 % off there and the refit, if kept, exact).
+pub const HARMONIC_PULL: f64 = 0.5;
+
 /// Bandwidth (Hz) below which a resonance counts as sharp for the closed-phase refit's guard.
 const CLOSED_PHASE_SHARP_HZ: f64 = 500.0;
 
@@ -132,6 +139,8 @@ pub(crate) struct Engine {
     skip_penalty: Vec<f64>,
     /// F0 of the current frame for the fallback's closed-phase fit.
     cp_f0: f64,
+    /// F0 (Hz) of the frame whose predictor the closed-phase refit replaced.
+    cp_refit_f0: f64,
 }
 
 impl Engine {
@@ -177,6 +186,7 @@ impl Engine {
             weighting_samples: (formant.energy_weighting_ms * 1e-3 * fs).round() as usize,
             skip_penalty: Vec::new(),
             cp_f0: 0.0,
+            cp_refit_f0: 0.0,
             fs,
             n_frames,
             t0,
@@ -393,6 +403,7 @@ impl Engine {
         );
         if ok && self.fs_settings.closed_phase_fraction > 0.0 {
             self.cp_applied = self.closed_phase_refit(order, f0);
+            self.cp_refit_f0 = f0;
         }
         ok
     }
@@ -400,8 +411,9 @@ impl Engine {
     /// Formant candidates of the current predictor, with the closed-phase refit's guard: the
     /// refit corrects a small bias of the energy-weighted fit (F1 pulled towards a harmonic);
     /// where it moves the lowest sharp resonance by more than
-    /// [`FormantSettings::closed_phase_max_shift`], the closures were misread (noise, a
-    /// glottis that never closes) and the energy-weighted predictor and its roots are kept.
+    /// [`FormantSettings::closed_phase_max_shift`] of its frequency and more than
+    /// [`HARMONIC_PULL`] F0, the closures were misread (noise, a glottis that never closes)
+    /// and the energy-weighted predictor and its roots are kept.
     fn candidates_of_fit(&mut self, out: &mut Vec<Candidate>) {
         lpc_roots(&mut self.lpc, self.fs, self.min_hz, self.max_hz, out);
         let limit = self.fs_settings.closed_phase_max_shift;
@@ -424,7 +436,7 @@ impl Engine {
         };
         let (ew, refit) = (lowest_sharp(&self.cp_roots), lowest_sharp(out));
         let kept = if ew.is_finite() && refit.is_finite() {
-            (refit - ew).abs() <= limit * ew
+            (refit - ew).abs() <= (limit * ew).max(HARMONIC_PULL * self.cp_refit_f0)
         } else {
             ew.is_finite() == refit.is_finite()
         };
