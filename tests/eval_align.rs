@@ -83,6 +83,36 @@ fn alignment_recovers_known_transform_within_half_a_millimetre() {
     );
     // Too few points.
     assert!(align_palate(&model[..2], &recorded, None, &AlignSettings::default()).is_err());
+    // Three copies of one point (found by the session-7 audit: accepted with scale 0, every
+    // estimate collapsed onto one spot) and an outline a few tenths of a mm long.
+    let err = |r: &[Point]| {
+        align_palate(&model, r, None, &AlignSettings::default())
+            .unwrap_err()
+            .to_string()
+    };
+    assert!(
+        err(&[[0.1, 0.2]; 3]).contains("long"),
+        "{}",
+        err(&[[0.1, 0.2]; 3])
+    );
+    let tiny: Vec<Point> = recorded
+        .iter()
+        .map(|p| [p[0] * 0.005, p[1] * 0.005])
+        .collect();
+    assert!(err(&tiny).contains("long"), "{}", err(&tiny));
+    // A palate in the wrong units (mm read as cm: ten times too large) or a quarter of the
+    // size: a clear message instead of scores of nothing.
+    for f in [10.0, 0.25] {
+        let scaled: Vec<Point> = recorded.iter().map(|p| [p[0] * f, p[1] * f]).collect();
+        assert!(
+            err(&scaled).contains("times the size"),
+            "{f}: {}",
+            err(&scaled)
+        );
+    }
+    // The accepted range still takes a speaker 40 % larger than the model.
+    let larger: Vec<Point> = recorded.iter().map(|p| [p[0] * 1.4, p[1] * 1.4]).collect();
+    assert!(align_palate(&model, &larger, None, &AlignSettings::default()).is_ok());
 }
 
 #[test]

@@ -49,7 +49,14 @@ const TASKS: [(&str, [(f64, &str); 2]); 10] = [
 /// RMSE <= 1.5 mm) is not met; these bounds only catch regressions (the per-task bound
 /// tightened from 10 to 7 mm in session 4, to 5 mm in session 5, to 3.5 mm in session 6).
 const MAX_TONGUE_MEAN_RMSE_MM: f64 = 3.5;
-const MAX_PELLET_RMSE_MM: f64 = 12.0;
+/// Worst single pellet dimension of a task (session 7: 5.4 mm at most; was 12 mm, which
+/// constrained nothing).
+const MAX_PELLET_RMSE_MM: f64 = 7.0;
+/// Over the ten tasks, T1-T4 (session 7: mean r 0.734, RMSE 1.84 mm; with codebooks built
+/// from seeds 2-4 instead of the shipped seed 1, r 0.66-0.73 and 1.88-2.07 mm): bounds that
+/// catch a regression of the headline figures, not the issue's goal.
+const MIN_OVERALL_MEAN_R: f64 = 0.65;
+const MAX_OVERALL_MEAN_RMSE_MM: f64 = 2.2;
 
 struct Fixture {
     dir: PathBuf,
@@ -417,9 +424,15 @@ fn speaker_folder_gives_a_table_with_every_task() {
             }
         }
     }
+    let worst_pellet = rows
+        .iter()
+        .map(|r| r[3].parse::<f64>().unwrap())
+        .fold(0.0f64, f64::max);
+    eprintln!("worst pellet dimension RMSE {worst_pellet:.2} mm");
     let all = json(&out);
     let all = all.as_array().unwrap();
     assert_eq!(all.len(), TASKS.len());
+    let (mut sum_r, mut n_r, mut sum_rmse) = (0.0, 0, 0.0);
     for (e, (name, _)) in all.iter().zip(TASKS.iter()) {
         assert_eq!(e["task"], *name);
         assert!(
@@ -432,7 +445,23 @@ fn speaker_folder_gives_a_table_with_every_task() {
             e["scores"]["tongue_mean_r"].as_f64()
         );
         assert!(t < MAX_TONGUE_MEAN_RMSE_MM, "{name}: {t} mm");
+        sum_rmse += t;
+        if let Some(r) = e["scores"]["tongue_mean_r"].as_f64() {
+            sum_r += r;
+            n_r += 1;
+        }
     }
+    // The same over-task means that the summary line prints.
+    let (mean_r, mean_rmse) = (sum_r / n_r as f64, sum_rmse / all.len() as f64);
+    assert_eq!(n_r, TASKS.len(), "every task has an r");
+    assert!(
+        mean_r >= MIN_OVERALL_MEAN_R && mean_rmse <= MAX_OVERALL_MEAN_RMSE_MM,
+        "over tasks: mean r {mean_r:.3}, RMSE {mean_rmse:.2} mm"
+    );
+    assert!(
+        stdout.contains(&format!("mean r {mean_r:.3}")),
+        "summary line and JSON agree: {stdout}"
+    );
 }
 
 fn assert_fails_cleanly(args: &[&str], outs: &[&Path], expect: &str) {

@@ -263,3 +263,22 @@ fn end_to_end_fixture_align_and_score() {
     assert!(r.tongue_mean_r.unwrap() > 0.99, "{r:?}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A pellet that does not move has no correlation, also when resampling leaves rounding-level
+/// wiggles on it (session-7 audit: r came out "-0.000" for some still pellets and "-" for
+/// others, and the noise entered the mean r).
+#[test]
+fn still_series_have_no_correlation() {
+    use vtinv::eval::score::pearson;
+    let moving: Vec<f64> = (0..50).map(|i| (i as f64 * 0.3).sin()).collect();
+    let still = vec![-4.2; 50];
+    let wiggly: Vec<f64> = (0..50)
+        .map(|i| -4.2 * (1.0 + if i % 2 == 0 { 1e-16 } else { -1e-16 }))
+        .collect();
+    assert_eq!(pearson(&moving, &still), None);
+    assert_eq!(pearson(&wiggly, &moving), None);
+    // A small real movement (1 um on a 4 cm coordinate) still counts.
+    let small: Vec<f64> = moving.iter().map(|v| -4.2 + 1e-4 * v).collect();
+    let r = pearson(&small, &moving).unwrap();
+    assert!((r - 1.0).abs() < 1e-9, "{r}");
+}

@@ -266,8 +266,26 @@ fn check_outline(name: &str, p: &[Point]) -> Result<(), EvalError> {
             "{name} has non-finite points"
         )));
     }
+    // A palate trace runs several cm from the incisors backwards; three copies of one point
+    // (or a few tenths of a mm of outline) would "fit" with a scale of about 0 and collapse
+    // every estimate onto one spot.
+    let length = polyline_length(p);
+    if !(length >= MIN_OUTLINE_LENGTH_CM) {
+        return Err(EvalError::Alignment(format!(
+            "{name} is only {:.2} mm long (its points are nearly all at one place); a palate \
+             outline spans several cm",
+            10.0 * length
+        )));
+    }
     Ok(())
 }
+
+/// Shortest palate outline accepted (cm).
+pub const MIN_OUTLINE_LENGTH_CM: f64 = 1.0;
+/// Range of the fitted scale (recorded speaker / model) accepted: adult palates differ by
+/// tens of percent, not by factors; a scale outside this is almost always a unit error
+/// (a PAL.DAT in other units than the XRMB micrometres) or a file of another kind.
+pub const SCALE_RANGE: [f64; 2] = [0.5, 2.0];
 
 /// Fit the similarity from the model palate (polyline, cm, model frame) to the recorded palate
 /// outline (`PAL.DAT`, cm), optionally with the model's posterior pharyngeal wall (polyline)
@@ -340,6 +358,13 @@ pub fn align_palate(
         .collect();
     let rms = (res.iter().map(|d| d * d).sum::<f64>() / res.len() as f64).sqrt();
     let max = res.iter().cloned().fold(0.0, f64::max);
+    if !(t.scale >= SCALE_RANGE[0] && t.scale <= SCALE_RANGE[1]) {
+        return Err(EvalError::Alignment(format!(
+            "the recorded palate comes out {:.3} times the size of the model's (accepted: {}-{}); \
+             check that PAL.DAT is in XRMB micrometres and really is a palate outline",
+            t.scale, SCALE_RANGE[0], SCALE_RANGE[1]
+        )));
+    }
     Ok(Alignment {
         transform: t,
         rms_residual_mm: rms,

@@ -191,7 +191,12 @@ pub struct ScoreReport {
     pub tongue_mean_rmse_mm: Option<f64>,
 }
 
-/// Pearson correlation; `None` for fewer than 2 values or zero variance.
+/// Relative spread (standard deviation over the largest magnitude) below which a series counts
+/// as constant in [`pearson`].
+pub const FLAT_RELATIVE_SPREAD: f64 = 1e-12;
+
+/// Pearson correlation; `None` for fewer than 2 values or a series that does not move (see
+/// [`FLAT_RELATIVE_SPREAD`]).
 pub fn pearson(a: &[f64], b: &[f64]) -> Option<f64> {
     let n = a.len().min(b.len());
     if n < 2 {
@@ -206,7 +211,14 @@ pub fn pearson(a: &[f64], b: &[f64]) -> Option<f64> {
         saa += x * x;
         sbb += y * y;
     }
-    if saa <= 0.0 || sbb <= 0.0 {
+    // A series that does not move has no correlation. After resampling, a constant series
+    // keeps rounding-level wiggles (about 1e-16 of its size), which would give a random r;
+    // anything below a 1e-12 relative spread counts as constant.
+    let flat = |s: f64, m: f64, v: &[f64]| {
+        let size = v.iter().fold(m.abs(), |acc, x| acc.max(x.abs()));
+        !(s > n as f64 * (FLAT_RELATIVE_SPREAD * size).powi(2))
+    };
+    if flat(saa, ma, &a[..n]) || flat(sbb, mb, &b[..n]) {
         return None;
     }
     Some((sab / (saa * sbb).sqrt()).clamp(-1.0, 1.0))
