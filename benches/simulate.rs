@@ -6,6 +6,9 @@
 //! * `dynamics/ggp_sg_1s_reference_solver`: the same with the reference step solver (full
 //!   tangent refactorised every iteration, no co-rotation or mirror halving), for the ratio.
 //! * `static/ggp_half`: one static equilibrium (GGp = 0.5) from the rest shape.
+//! * `tract/area_function_ggp_half`: the area function of that equilibrium on a prebuilt
+//!   grid, resampled to the codebook's 40 sections (one codebook entry's geometry);
+//!   `tract/grid`: building the grid itself (once per speaker).
 //! * `articulate/aiu_1s_with_synthesis`: a 1 s /a/-/i/-/u/ target sequence driven by the
 //!   controller, area functions every 10 ms and the synthesis of the sound; x real time is
 //!   1 s divided by the reported time.
@@ -56,6 +59,24 @@ fn bench(c: &mut Criterion) {
                 .unwrap()
                 .iterations
         })
+    });
+    group.finish();
+    let shape = static_equilibrium(&model, &half, None, &StaticSettings::default())
+        .unwrap()
+        .positions;
+    let tract_settings = TractSettings::default();
+    let grid = TractGrid::new(&model, &tract_settings).unwrap();
+    let mut group = c.benchmark_group("tract");
+    group.bench_function("area_function_ggp_half", |b| {
+        b.iter(|| {
+            grid.area_function(&model, &shape, &half)
+                .unwrap()
+                .resampled(40)
+                .1
+        })
+    });
+    group.bench_function("grid", |b| {
+        b.iter(|| TractGrid::new(&model, &tract_settings).unwrap().n_lines())
     });
     group.finish();
 

@@ -131,6 +131,38 @@ fn result_does_not_depend_on_the_thread_count() {
     assert!(outs[0] == outs[1], "results differ between 1 and 2 threads");
 }
 
+/// Session-7 audit: a voiced but extremely faint recording (about 1e-41 of full scale)
+/// passes the pitch analysis but no frame has formants; the result says so instead of just
+/// "0 inverted".
+#[test]
+fn a_faint_voiced_recording_says_why_nothing_was_inverted() {
+    let dir = temp_dir("faint");
+    let wav = dir.join("faint.wav");
+    let spec = hound::WavSpec {
+        channels: 1,
+        sample_rate: 16000,
+        bits_per_sample: 32,
+        sample_format: hound::SampleFormat::Float,
+    };
+    let mut w = hound::WavWriter::create(&wav, spec).unwrap();
+    for n in 0..16000 {
+        let t = n as f64 / 16000.0;
+        // A 120 Hz vowel-like wave, scaled far below anything audible.
+        let v = (2.0 * std::f64::consts::PI * 120.0 * t).sin()
+            + 0.5 * (2.0 * std::f64::consts::PI * 600.0 * t).sin();
+        w.write_sample((v * 1e-41) as f32).unwrap();
+    }
+    w.finalize().unwrap();
+    let o = vtinv(&["invert", s(&wav), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("0 inverted"), "{stdout}");
+    assert!(
+        stdout.contains("note:") && stdout.contains("nothing to invert"),
+        "{stdout}"
+    );
+}
+
 #[test]
 fn an_unvoiced_recording_gives_an_empty_result_with_a_note() {
     let dir = temp_dir("unvoiced");
@@ -204,7 +236,8 @@ fn bad_input_exits_2_without_output() {
         "none.vtcb",
     );
     let bytes = std::fs::read(default_codebook()).unwrap();
-    let truncated = dir.join("truncated.vtcb");
+    // (Named so that the path itself cannot satisfy the expected message.)
+    let truncated = dir.join("half.vtcb");
     std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
     assert_fails_cleanly(
         &[
@@ -216,7 +249,7 @@ fn bad_input_exits_2_without_output() {
             s(&out),
         ],
         &out,
-        "truncated",
+        "truncated codebook",
     );
     let text = dir.join("text.vtcb");
     std::fs::write(&text, "hello").unwrap();
@@ -240,18 +273,19 @@ fn bad_input_exits_2_without_output() {
         "codebook",
     );
     // Absurd parameters.
-    for args in [
-        vec!["--threads", "0"],
-        vec!["--candidates", "0"],
-        vec!["--step-ms", "-5"],
-        vec!["--max-formant", "NaN"],
-        vec!["--dynamic-iterations", "1000"],
-        vec!["--closed-phase", "1.5"],
-        vec!["--path-effort", "NaN"],
-        vec!["--path-effort", "-1"],
+    // Each message names what was wrong.
+    for (args, expect) in [
+        (vec!["--threads", "0"], "--threads"),
+        (vec!["--candidates", "0"], "candidates"),
+        (vec!["--step-ms", "-5"], "--step-ms"),
+        (vec!["--max-formant", "NaN"], "--max-formant"),
+        (vec!["--dynamic-iterations", "1000"], "dynamic iterations"),
+        (vec!["--closed-phase", "1.5"], "closed-phase"),
+        (vec!["--path-effort", "NaN"], "path effort"),
+        (vec!["--path-effort", "-1"], "path effort"),
     ] {
         let mut a = vec!["invert", s(&v), "--out", s(&out)];
         a.extend(args.iter());
-        assert_fails_cleanly(&a, &out, "");
+        assert_fails_cleanly(&a, &out, expect);
     }
 }

@@ -536,6 +536,10 @@ fn simulate_cli_writes_frames_and_refuses_bad_input() {
             "outside [0, 1]",
         ),
         (vec!["simulate", "--activation", "GGp=abc"], "not a number"),
+        (
+            vec!["simulate", "--activation", "GGp=1,GGp=0.5"],
+            "given twice",
+        ),
         (vec!["simulate", "--duration", "0"], "--duration"),
         (vec!["simulate", "--duration=-1"], "--duration"),
         (vec!["simulate", "--step-ms", "0"], "time step"),

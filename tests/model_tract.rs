@@ -2,8 +2,6 @@
 //! and single-muscle shapes, directions of GGp and HG, a tongue pressed to the palate, the lip
 //! tube, resampling, determinism, bad input and speed.
 
-use std::time::Instant;
-
 use vtinv::model::lips::{self, lip_points, lip_tube};
 use vtinv::model::tract::{area_function, GridRegion, TractGrid, TractSettings, TractShape};
 use vtinv::model::{static_equilibrium, Model, Simulator, SimulatorSettings, V3};
@@ -318,35 +316,6 @@ fn bad_input_is_refused() {
         ..TractSettings::default()
     };
     assert!(area_function(&m, &m.body.rest, &m.rest_map(), &bad).is_err());
-}
-
-#[test]
-fn time_per_call() {
-    let m = model();
-    let grid = TractGrid::new(&m, &TractSettings::default()).unwrap();
-    let x = simulate(&m, &[("GGp", 1.0)], 0.05);
-    let map = m.rest_map();
-    let n = 2000;
-    let t0 = Instant::now();
-    let mut acc = 0.0;
-    for _ in 0..n {
-        let t = grid.area_function(&m, &x, &map).unwrap();
-        acc += t.resampled(CODEBOOK_SECTIONS).1;
-    }
-    let per = t0.elapsed().as_secs_f64() / n as f64;
-    let t1 = Instant::now();
-    for _ in 0..50 {
-        acc += TractGrid::new(&m, &TractSettings::default())
-            .unwrap()
-            .n_lines() as f64;
-    }
-    let grid_s = t1.elapsed().as_secs_f64() / 50.0;
-    println!(
-        "area function + resampling: {:.1} us per call ({:.0} calls/s); grid construction {:.1} us ({acc:.0})",
-        per * 1e6,
-        1.0 / per,
-        grid_s * 1e6
-    );
 }
 
 #[test]

@@ -120,7 +120,8 @@ pub struct InversionSettings {
     /// Do not try a step whose QP prediction leaves more than `stall_ratio` of the objective:
     /// the frame ends without that step's static solve. Off by default: on arctic_a0007 it
     /// saved 39 % of the refinement's static solves (463 -> 283) but raised the static F1
-    /// misfit 3.95 -> 4.09 % and moved the dynamic F1 misfit 21.4 -> 25.5 %.
+    /// misfit 3.95 -> 4.09 % and moved the dynamic F1 misfit 21.4 -> 25.5 % (session 5, with
+    /// that session's tracker and defaults; the absolute figures are different today).
     pub skip_unpromising_steps: bool,
     /// Frames per refinement block (the unit of parallel work).
     pub block_frames: usize,
@@ -132,7 +133,9 @@ pub struct InversionSettings {
     /// hold uses all 6. Measured with 3: the stage's CPU time 1.92 -> 1.33 s; dynamic F1-F4
     /// misfit on arctic_a0007 21.4/21.8/15.3/6.8 -> 22.5/21.9/15.0/6.7 %; round trip
     /// dynamic T1-T4 error a-i-a 3.70 -> 3.62 mm, e-o 4.27 -> 4.21 mm, dynamic F1 misfit
-    /// 7.5 -> 8.6 % and 5.8 -> 6.2 %. Not the default (F1 worse).
+    /// 7.5 -> 8.6 % and 5.8 -> 6.2 % (session 5, with that session's tracker and defaults).
+    /// Session 7, today's defaults: the arctic_a0007 inversion 2.00 -> 1.88 s, dynamic F1-F2
+    /// misfit 29.3 / 21.1 -> 29.1 / 22.3 %. Not the default (F2 worse).
     pub dynamic_hold_refinements: usize,
     /// The dynamic re-simulation takes the static MAP at each target instant as that
     /// target's feed-forward activation ([`crate::control::TimedTarget::feedforward`])

@@ -291,6 +291,11 @@ pub fn assemble(
     let usable_frames = track.frames.iter().filter(|f| usable(f)).count();
     let note = if voiced == 0 {
         Some("no voiced frames: nothing to invert (the recording is silent or unvoiced)".into())
+    } else if usable_frames == 0 {
+        Some(format!(
+            "{voiced} voiced frames, but none with all of F1-F4 measured (the signal is too \
+             faint or too noisy for the formant analysis): nothing to invert"
+        ))
     } else if refined_frames < usable_frames {
         Some(format!(
             "{} usable voiced frames could not be refined and are interpolated",

@@ -96,6 +96,7 @@ impl Model {
     /// Build a MAP from (name, value) pairs, checking names and ranges.
     pub fn map_from_pairs(&self, pairs: &[(String, f64)]) -> Result<Map, ModelError> {
         let mut map = self.rest_map();
+        let mut given = vec![false; map.len()];
         for (name, value) in pairs {
             let i = self
                 .body
@@ -104,6 +105,13 @@ impl Model {
                     name: name.clone(),
                     known: self.muscle_names().join(", "),
                 })?;
+            // `GGp=1,GGp=0.5` is a typo, not an instruction: refuse it instead of silently
+            // keeping the last value.
+            if std::mem::replace(&mut given[i], true) {
+                return Err(ModelError::Parameter(format!(
+                    "muscle {name} is given twice"
+                )));
+            }
             if !(value.is_finite() && (0.0..=1.0).contains(value)) {
                 return Err(ModelError::ActivationOutOfRange {
                     muscle: name.clone(),
