@@ -2,10 +2,11 @@
 //!
 //! The RIFF structure is parsed and checked here first (chunk sizes against the file length,
 //! fmt fields for consistency, sample rate range) without trusting any declared size for an
-//! allocation. hound then decodes the samples, but it is handed a canonical header that this
-//! module writes from the validated fields, followed by exactly the data bytes that exist, so
-//! hound never parses untrusted header bytes. Samples are streamed in blocks: memory does not
-//! grow with the file.
+//! allocation. The samples are then decoded here too, straight from the data bytes that
+//! exist, in blocks: memory does not grow with the file. (Until session 7 hound decoded them
+//! from a canonical header written here; its per-sample reads were a fifth of the analysis of
+//! a 16-bit file. The decoding is the same integer arithmetic, bitwise the same samples, and
+//! the tests compare it with hound on every supported format.)
 //!
 //! Normalisation: integer PCM is divided by `2^(bits-1)` (8-bit PCM is unsigned, offset 128),
 //! giving `[-1, 1)`; 32-bit float is taken as is. Multi-channel audio is mixed to mono (mean of
@@ -14,7 +15,7 @@
 //! unknown when the header was written) holds everything to the end of the file.
 
 use std::fs::File;
-use std::io::{BufReader, Cursor, Read, Seek, SeekFrom};
+use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use super::AnalysisError;
@@ -293,43 +294,20 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
     }
 }
 
-/// The canonical 44-byte header hound is given for validated audio.
-fn canonical_header(info: &AudioInfo, data_len: u32) -> [u8; 44] {
-    let mut h = [0u8; 44];
-    let align = info.block_align() as u16;
-    h[0..4].copy_from_slice(b"RIFF");
-    h[4..8].copy_from_slice(&(36u32.saturating_add(data_len)).to_le_bytes());
-    h[8..12].copy_from_slice(b"WAVE");
-    h[12..16].copy_from_slice(b"fmt ");
-    h[16..20].copy_from_slice(&16u32.to_le_bytes());
-    let tag: u16 = match info.sample_kind {
-        SampleKind::Int => 1,
-        SampleKind::Float => 3,
-    };
-    h[20..22].copy_from_slice(&tag.to_le_bytes());
-    h[22..24].copy_from_slice(&info.channels.to_le_bytes());
-    h[24..28].copy_from_slice(&info.sample_rate_hz.to_le_bytes());
-    h[28..32].copy_from_slice(&(info.sample_rate_hz * align as u32).to_le_bytes());
-    h[32..34].copy_from_slice(&align.to_le_bytes());
-    h[34..36].copy_from_slice(&info.bits_per_sample.to_le_bytes());
-    h[36..40].copy_from_slice(b"data");
-    h[40..44].copy_from_slice(&data_len.to_le_bytes());
-    h
-}
-
-// The buffer is outermost: hound reads a few bytes per sample, which should be a memcpy
-// from the buffer, not a trip through Chain and Take.
-type Inner = BufReader<std::io::Chain<Cursor<[u8; 44]>, std::io::Take<File>>>;
+/// The data chunk's bytes: read in blocks through a buffer.
+type Inner = BufReader<std::io::Take<File>>;
 
 /// A validated WAV file being read block by block as mono samples.
 pub struct WavSource {
     path: PathBuf,
     info: AudioInfo,
     channel: ChannelSelect,
-    reader: hound::WavReader<Inner>,
+    reader: Inner,
     remaining: u64,
     scale: f64,
     frame: Vec<f64>,
+    /// Raw bytes of the block being decoded.
+    bytes: Vec<u8>,
 }
 
 impl WavSource {
@@ -352,15 +330,7 @@ impl WavSource {
                 path: path.to_path_buf(),
                 source,
             })?;
-        // data_len <= u32::MAX: it came from a 32-bit chunk size (a streamed one is capped
-        // there too).
-        let header = canonical_header(&info, data_len as u32);
-        let inner =
-            BufReader::with_capacity(1 << 16, Cursor::new(header).chain(file.take(data_len)));
-        let reader = hound::WavReader::new(inner).map_err(|e| AnalysisError::Decode {
-            path: path.to_path_buf(),
-            detail: e.to_string(),
-        })?;
+        let reader = BufReader::with_capacity(1 << 16, file.take(data_len));
         let scale = match info.sample_kind {
             SampleKind::Int => 1.0 / (1u64 << (info.bits_per_sample - 1)) as f64,
             SampleKind::Float => 1.0,
@@ -373,6 +343,7 @@ impl WavSource {
             channel,
             reader,
             scale,
+            bytes: Vec::new(),
         })
     }
 
@@ -390,50 +361,44 @@ impl WavSource {
         let frames = (max_frames as u64).min(self.remaining) as usize;
         let channels = self.info.channels as usize;
         let start_frame = self.info.frames - self.remaining;
-        let path = &self.path;
-        let decode_err = |e: hound::Error| AnalysisError::Decode {
-            path: path.to_path_buf(),
-            detail: e.to_string(),
-        };
-        match self.info.sample_kind {
-            SampleKind::Int => {
-                let mut it = self.reader.samples::<i32>();
-                for _ in 0..frames {
-                    for slot in self.frame.iter_mut() {
-                        let v = it
-                            .next()
-                            .ok_or_else(|| {
-                                decode_err(hound::Error::FormatError("unexpected end of data"))
-                            })?
-                            .map_err(decode_err)?;
-                        *slot = v as f64 * self.scale;
+        let width = (self.info.bits_per_sample / 8) as usize;
+        self.bytes.resize(frames * channels * width, 0);
+        if let Err(e) = self.reader.read_exact(&mut self.bytes) {
+            // The sizes were checked against the file when it was opened: the file shrank.
+            return Err(AnalysisError::Decode {
+                path: self.path.clone(),
+                detail: format!("unexpected end of data ({e})"),
+            });
+        }
+        let scale = self.scale;
+        for (k, block) in self.bytes.chunks_exact(channels * width).enumerate() {
+            for (slot, b) in self.frame.iter_mut().zip(block.chunks_exact(width)) {
+                *slot = match (self.info.sample_kind, width) {
+                    // 8-bit PCM is unsigned, offset 128.
+                    (SampleKind::Int, 1) => (b[0] as i32 - 128) as f64 * scale,
+                    (SampleKind::Int, 2) => i16::from_le_bytes([b[0], b[1]]) as f64 * scale,
+                    // Sign-extended from the top byte.
+                    (SampleKind::Int, 3) => {
+                        (i32::from_le_bytes([0, b[0], b[1], b[2]]) >> 8) as f64 * scale
                     }
-                    out.push(mix(&self.frame, self.channel));
-                }
-            }
-            SampleKind::Float => {
-                let mut it = self.reader.samples::<f32>();
-                for k in 0..frames {
-                    for slot in self.frame.iter_mut() {
-                        let v = it
-                            .next()
-                            .ok_or_else(|| {
-                                decode_err(hound::Error::FormatError("unexpected end of data"))
-                            })?
-                            .map_err(decode_err)?;
+                    (SampleKind::Int, _) => {
+                        i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64 * scale
+                    }
+                    (SampleKind::Float, _) => {
+                        let v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
                         if !v.is_finite() {
                             let index = start_frame + k as u64;
                             return Err(AnalysisError::NonFinite {
-                                path: path.to_path_buf(),
+                                path: self.path.clone(),
                                 frame: index,
                                 time_s: index as f64 / self.info.sample_rate_hz as f64,
                             });
                         }
-                        *slot = v as f64;
+                        v as f64
                     }
-                    out.push(mix(&self.frame, self.channel));
-                }
+                };
             }
+            out.push(mix(&self.frame, self.channel));
         }
         debug_assert!(channels == self.frame.len());
         self.remaining -= frames as u64;
