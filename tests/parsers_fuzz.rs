@@ -1060,11 +1060,17 @@ fn regress_bad_output_path_is_found_before_work() {
     std::fs::write(&wav, wav_file(1, 1, 16000, 16, 8000, false, false)).unwrap();
     let out = d.join("r.json");
     let _ = std::fs::remove_file(&out);
-    let start = std::time::Instant::now();
+    // The codebook is not a codebook: had the work (which loads it first) started before the
+    // output paths were checked, its error would come instead. (A time limit checked this
+    // until session 7, but the inversion of 0.5 s takes well under it.)
+    let bad_codebook = d.join("not-a-codebook.vtcb");
+    std::fs::write(&bad_codebook, "hello").unwrap();
     let o = vtinv(&[
         "invert".as_ref(),
         wav.as_os_str(),
         "--quiet".as_ref(),
+        "--codebook".as_ref(),
+        bad_codebook.as_os_str(),
         "--out".as_ref(),
         out.as_os_str(),
         "--svg".as_ref(),
@@ -1072,8 +1078,6 @@ fn regress_bad_output_path_is_found_before_work() {
     ]);
     assert_failed_cleanly(&o, "does not exist");
     assert!(!out.exists(), "--out left behind");
-    // Before the inversion (which takes seconds on 0.5 s of audio).
-    assert!(start.elapsed().as_secs_f64() < 5.0);
     // Two outputs on one path: one would overwrite the other.
     let o = vtinv(&[
         "formants".as_ref(),
