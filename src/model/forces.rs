@@ -813,7 +813,7 @@ impl System {
             }
             let mut length = 0.0;
             for k in 0..n_anchor - 1 {
-                length += (pts[k + 1] - pts[k]).norm();
+                length += params::fibre_segment_length(&(pts[k + 1] - pts[k])).0;
             }
             fibre_length_out[fi] = length;
             let stretch = length - f.rest_length;
@@ -849,15 +849,12 @@ impl System {
             let grad: &mut [V3] = &mut grad[..fnodes.nodes.len().min(24)];
             let track_grad = muscle_tangent && matrix.is_some() && fnodes.nodes.len() <= 24;
             for k in 0..n_anchor - 1 {
-                let d = pts[k + 1] - pts[k];
-                let len = d.norm();
+                // u = grad of the smoothed segment length (|u| < 1); the geometric block
+                // below, (I - u u^T) T / len, is then exactly T times its Hessian.
+                let (len, u) = params::fibre_segment_length(&(pts[k + 1] - pts[k]));
                 let seg = &self.segments[seg_iter];
                 debug_assert!(seg.fibre == fi && seg.index == k);
                 seg_iter += 1;
-                if len < 1e-12 {
-                    continue;
-                }
-                let u = d * (1.0 / len);
                 for &(n, c) in &seg.coeffs {
                     force.add(n, -(u * (tension * c * w)));
                     if track_grad {
@@ -980,16 +977,11 @@ impl System {
                 heap = f.anchors.iter().map(|a| a.position(x)).collect();
                 &heap
             };
-            let length: f64 = pts.windows(2).map(|p| (p[1] - p[0]).norm()).sum();
+            let length = super::mesh::chain_length(pts.iter().copied());
             let (sigma, _) = params::force_length((length - f.rest_length) / f.rest_length);
             let tension = params::ACTIVE_GAIN * f.weight * sigma;
             for k in 0..pts.len() - 1 {
-                let d = pts[k + 1] - pts[k];
-                let len = d.norm();
-                if len < 1e-12 {
-                    continue;
-                }
-                let u = d * (1.0 / len);
+                let (_, u) = params::fibre_segment_length(&(pts[k + 1] - pts[k]));
                 for &(n, c) in &self.segments[self.first_segment[fi] + k].coeffs {
                     force.add(n, -(u * (tension * c * w)));
                 }
@@ -1034,12 +1026,9 @@ impl System {
                 for (p, a) in pts.iter_mut().zip(&f.anchors) {
                     *p = a.position(x);
                 }
-                pts.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+                super::mesh::chain_length(pts.iter().copied())
             } else {
-                f.anchors
-                    .windows(2)
-                    .map(|w| (w[1].position(x) - w[0].position(x)).norm())
-                    .sum()
+                f.length(x)
             };
             let stretch = length - f.rest_length;
             if f.muscle == usize::MAX {

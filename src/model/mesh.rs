@@ -90,6 +90,28 @@ pub struct Fibre {
     pub rest_length: f64,
 }
 
+impl Fibre {
+    /// Length of the anchor chain at positions `x` (cm), each segment smoothed by
+    /// [`params::fibre_segment_length`].
+    pub fn length(&self, x: &[V3]) -> f64 {
+        chain_length(self.anchors.iter().map(|a| a.position(x)))
+    }
+}
+
+/// Sum of the smoothed segment lengths of a chain of points (cm).
+pub fn chain_length(points: impl IntoIterator<Item = V3>) -> f64 {
+    let mut it = points.into_iter();
+    let Some(mut prev) = it.next() else {
+        return 0.0;
+    };
+    let mut total = 0.0;
+    for p in it {
+        total += params::fibre_segment_length(&(p - prev)).0;
+        prev = p;
+    }
+    total
+}
+
 /// Muscle metadata.
 #[derive(Debug, Clone)]
 pub struct Muscle {
@@ -513,10 +535,7 @@ impl Body {
                         .iter()
                         .map(|(spec, plane)| resolve(spec, *plane))
                         .collect::<Result<Vec<_>, _>>()?;
-                    let rest_length: f64 = anchors
-                        .windows(2)
-                        .map(|w| (w[1].position(&rest) - w[0].position(&rest)).norm())
-                        .sum();
+                    let rest_length = chain_length(anchors.iter().map(|a| a.position(&rest)));
                     if rest_length < 0.05 {
                         return Err(bad(format!(
                             "muscle '{}' has a fibre shorter than 0.5 mm",
@@ -535,7 +554,7 @@ impl Body {
         // Strap springs are modelled as passive units of a hidden muscle-free kind: a link
         // to a fixed point. Represent each as a fibre of no muscle (usize::MAX) with k0 weight.
         for (a, b) in fixed_springs {
-            let rest_length = (b.position(&rest) - a.position(&rest)).norm();
+            let rest_length = chain_length([a.position(&rest), b.position(&rest)]);
             fibres.push(Fibre {
                 muscle: usize::MAX,
                 weight: params::CONNECTIVE_FACTOR,

@@ -63,7 +63,8 @@ pub struct Model {
 
 /// Revision of the model's mechanics: bump it whenever a change alters simulated shapes, so
 /// caches (muscle workspaces) and codebooks computed with an older model are not reused.
-pub const MODEL_REVISION: u32 = 1;
+/// 2 (session 8): fibre segments smoothed at collapse ([`params::FIBRE_SEGMENT_SMOOTHING`]).
+pub const MODEL_REVISION: u32 = 2;
 
 /// Muscle activation pattern: one activation in [0, 1] per muscle of the model.
 pub type Map = Vec<f64>;

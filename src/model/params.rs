@@ -49,6 +49,25 @@ pub const MUSCLE_SLACK_FRACTION: f64 = 0.01;
 /// kinked one everywhere).
 pub const MUSCLE_K1_SMOOTHING: f64 = 0.02;
 
+/// *vtinv*: smoothing length of a fibre segment's length (cm): a segment between two anchors
+/// counts as `sqrt(|d|^2 + delta^2)` long ([`fibre_segment_length`]), rest lengths included.
+/// The plain `|d|` has a cone at zero length: when an active muscle pulls two of its anchors
+/// together (IL's last segment, tongue-tip node [1, 3] to [0, 5], under strong IL), the pull
+/// flips direction as they pass each other and Newton cycles around the apex until the solve
+/// is given up (on arctic_a0007, 77 of 458 warm static solves of the inversion stalled so, all
+/// at this segment). Smoothed, the pull fades to zero as the segment collapses. For a
+/// segment of ordinary length `l` the change is `delta^2 / 2l` (4 um at 0.5 cm), nearly the
+/// same at rest and in the deformed shape, so stretches move by far less.
+pub const FIBRE_SEGMENT_SMOOTHING: f64 = 0.02;
+
+/// Length of a fibre segment `d` (cm) and its gradient with respect to `d`: `sqrt(|d|^2 +
+/// delta^2)` and `d / length` (shorter than a unit vector; 0 at collapse).
+pub fn fibre_segment_length(d: &nalgebra::Vector3<f64>) -> (f64, nalgebra::Vector3<f64>) {
+    let delta = FIBRE_SEGMENT_SMOOTHING;
+    let len = (d.norm_squared() + delta * delta).sqrt();
+    (len, d * (1.0 / len))
+}
+
 /// The passive branch per unit k1 as a function of the stretch s = L - L0 (cm): force,
 /// its derivative and its energy. A smooth one-sided spring (s + sqrt(s^2 + d^2)) / 2 - d / 2
 /// plus the slack fraction, with d = [`MUSCLE_K1_SMOOTHING`].

@@ -190,17 +190,7 @@ impl Simulator {
             Tangent::Full => &sys.pattern,
             Tangent::Tissue => &sys.tissue_pattern,
         };
-        let fibre_length: Vec<f64> = model
-            .body
-            .fibres
-            .iter()
-            .map(|f| {
-                f.anchors
-                    .windows(2)
-                    .map(|w| (w[1].position(x0) - w[0].position(x0)).norm())
-                    .sum()
-            })
-            .collect();
+        let fibre_length: Vec<f64> = model.body.fibres.iter().map(|f| f.length(x0)).collect();
         // The symmetric configuration the reduced coordinates stand for.
         let mut x_sym = vec![V3::zeros(); nn];
         sys.dofs.expand(&q0, &mut x_sym);
@@ -476,11 +466,7 @@ impl Simulator {
         {
             let maxwell = maxwell_history(&self.maxwell, &self.fibre_length, h);
             for (fi, f) in body.fibres.iter().enumerate() {
-                let length: f64 = f
-                    .anchors
-                    .windows(2)
-                    .map(|w| (w[1].position(&self.x) - w[0].position(&self.x)).norm())
-                    .sum();
+                let length = f.length(&self.x);
                 self.length_new[fi] = length;
                 self.maxwell_new[fi] = if f.muscle == usize::MAX {
                     0.0
