@@ -86,7 +86,26 @@ fn outputs_follow_the_documented_format() {
         // Shapes stay physiological: volumes within the model's constraint.
         assert!(f["max_volume_error"].as_f64().unwrap() < 0.05);
         assert!(f["dynamic"]["formants_model_hz"].is_array());
+        // The jaw-through-teeth defect is reported, never hidden (0 when the jaw is clear).
+        assert!(f["jaw_through_teeth_mm"].as_f64().unwrap() >= 0.0);
     }
+    // The summary counts those frames.
+    let through = statics
+        .iter()
+        .filter(|f| {
+            f["jaw_through_teeth_mm"].as_f64().unwrap()
+                > vtinv::inverse::output::JAW_THROUGH_TEETH_REPORT_MM
+        })
+        .count();
+    assert_eq!(
+        r["summary"]["jaw_through_teeth_frames"].as_u64().unwrap() as usize,
+        through
+    );
+    // By default the inversion keeps the jaw out of the teeth (README, "Known defect").
+    assert_eq!(
+        through, 0,
+        "{through} static frames with the jaw through the teeth"
+    );
     let targets = r["targets"].as_array().unwrap();
     assert!(!targets.is_empty());
     for t in targets {

@@ -10,7 +10,7 @@ use vtinv::inverse::linearise::{
     formant_jacobian_by_resolve, Linearisation, LinearisationWorkspace,
 };
 use vtinv::inverse::qp::{
-    objective, solve_step, solve_step_reference, Anchor, QpStatus, StepProblem,
+    objective, solve_step, solve_step_reference, Anchor, JawLimit, QpStatus, StepProblem,
 };
 
 /// Jacobian columns agree with finite differences (same step) within this fraction of the
@@ -101,16 +101,19 @@ fn implicit_jacobian_matches_finite_differences_of_the_static_solve() {
     println!("worst Jacobian error / tolerance: {worst:.2}");
 }
 
+/// dF/da of the small QP problems below (Hz per activation unit, one row per muscle).
+const STEP_JACOBIAN: [[f64; 4]; 4] = [
+    [300.0, -400.0, -100.0, 50.0],
+    [-20.0, 350.0, 200.0, -30.0],
+    [150.0, -150.0, -500.0, 100.0],
+    [5.0, 10.0, 40.0, 20.0],
+];
+
 #[test]
 fn clarabel_step_matches_projected_gradient_reference() {
     // A small problem with active bounds, the trust region and both regularisers, without
     // and with the shape anchor.
-    let jac = [
-        [300.0, -400.0, -100.0, 50.0],
-        [-20.0, 350.0, 200.0, -30.0],
-        [150.0, -150.0, -500.0, 100.0],
-        [5.0, 10.0, 40.0, 20.0],
-    ];
+    let jac = STEP_JACOBIAN;
     let current = [0.3, 0.0, 0.5, 0.95];
     let previous = [0.25, 0.05, 0.5, 0.9];
     let lower = [0.0; 4];
@@ -146,6 +149,7 @@ fn clarabel_step_matches_projected_gradient_reference() {
             lambda_effort: 1e-4,
             radius,
             anchor,
+            jaw_limit: None,
         };
         let step = solve_step(&p).unwrap();
         assert_eq!(step.status, QpStatus::Solved);
@@ -173,5 +177,57 @@ fn clarabel_step_matches_projected_gradient_reference() {
         }
         // The locked muscle (upper 0) stays at 0.
         assert_eq!(current[1] + step.delta[1], 0.0);
+    }
+}
+
+#[test]
+fn the_tooth_row_keeps_the_linearised_incisor_below_the_teeth() {
+    let jac = STEP_JACOBIAN;
+    let current = [0.3, 0.2, 0.5, 0.6];
+    let lower = [0.0; 4];
+    let upper = [1.0; 4];
+    // Incisor rise per activation unit (cm): muscles 0 and 2 close the jaw, 3 opens it.
+    let rise = [0.4, 0.05, 0.3, -0.2];
+    let base = StepProblem {
+        current: &current,
+        previous: None,
+        lower: &lower,
+        upper: &upper,
+        model_hz: [500.0, 1500.0, 2500.0, 3500.0],
+        measured_hz: [Some(600.0), Some(1300.0), Some(2400.0), None],
+        jacobian: &jac,
+        weights: [1.0, 1.0, 0.5, 0.25],
+        lambda_previous: 0.0,
+        lambda_effort: 1e-4,
+        radius: 0.3,
+        anchor: None,
+        jaw_limit: None,
+    };
+    let dot = |d: &[f64]| -> f64 { d.iter().zip(&rise).map(|(a, b)| a * b).sum() };
+    let free = solve_step(&base).unwrap();
+    // Premise: without the row the step lifts the incisor by more than the headroom.
+    let headroom = 0.02;
+    assert!(
+        dot(&free.delta) > 2.0 * headroom,
+        "premise: rise {}",
+        dot(&free.delta)
+    );
+    for (h, allowed) in [(headroom, headroom), (-0.05, 0.0)] {
+        let limited = solve_step(&StepProblem {
+            jaw_limit: Some(JawLimit {
+                headroom_cm: h,
+                rise_cm: &rise,
+            }),
+            ..base.clone()
+        })
+        .unwrap();
+        assert_eq!(limited.status, QpStatus::Solved);
+        assert!(
+            dot(&limited.delta) <= allowed + 1e-7,
+            "headroom {h}: the step lifts the incisor by {}",
+            dot(&limited.delta)
+        );
+        // The limit costs misfit: the limited step's objective is no better.
+        assert!(limited.predicted >= free.predicted - 1e-12);
     }
 }

@@ -334,6 +334,15 @@ fn the_teeth_stop_a_jaw_closed_through_them() {
     );
     check_valid("TEa", &t);
     assert!(t.teeth_clenched && t.lips.jaw_opening_cm > raw);
+    // How far through the teeth it went is reported (the inversion's `jaw_through_teeth_mm`):
+    // at least the opening the stop gave back, and nothing at rest.
+    let through = grid.jaw_through_teeth_cm(&s.positions);
+    assert!(
+        through >= t.lips.jaw_opening_cm - raw - 1e-9 && through > 0.0,
+        "through the teeth {through} cm, opening given back {} cm",
+        t.lips.jaw_opening_cm - raw
+    );
+    assert_eq!(grid.jaw_through_teeth_cm(&m.body.rest), 0.0);
     if s.contacts == 0 {
         assert!(!t.closure, "clenched teeth alone must not close the tract");
     }

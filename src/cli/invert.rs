@@ -75,6 +75,12 @@ pub struct InvertArgs {
     /// Analyse only this channel (0 = first); default: mix to mono.
     #[arg(long)]
     pub channel: Option<u16>,
+    /// Let the inversion close the jaw through the upper teeth, as the mechanical model
+    /// allows (off by default: codebook entries with the jaw through the teeth are no
+    /// candidates and the refinement keeps the jaw below the occlusion limit; README, "Known
+    /// defect"). The formant fit of real speech is closer with it, the jaw impossible.
+    #[arg(long)]
+    pub allow_jaw_through_teeth: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -99,6 +105,7 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
         path_effort_weight: args.path_effort,
         dynamic_iterations: args.dynamic_iterations,
         formant_scale: parse_scale(&args.formant_scale)?,
+        keep_jaw_out_of_teeth: !args.allow_jaw_through_teeth,
         ..Default::default()
     };
     settings.validate()?;
@@ -123,7 +130,12 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     let speaker = super::load_speaker(args.speaker.as_ref())?;
     let forward = ModelForward::new(&speaker)?;
     let (codebook, codebook_name) = load_codebook(args.codebook.as_deref(), &forward)?;
-    let problem = Problem::new(&forward, &speaker, &codebook)?;
+    let problem = Problem::new_with(
+        &forward,
+        &speaker,
+        &codebook,
+        settings.keep_jaw_out_of_teeth,
+    )?;
     let work = || -> Result<Inversion, Error> {
         let (track, ceiling) =
             super::analyse_for_inversion(&args.input, channel, &analysis_settings, max_formant)?;
@@ -249,6 +261,14 @@ fn print_summary(inv: &Inversion, input: &Path, duration_s: f64) {
     }
     if !inv.targets.is_empty() {
         println!("  targets: {}", inv.targets.len() / 3);
+    }
+    if s.jaw_through_teeth_frames > 0 {
+        println!(
+            "  warning: jaw through the upper teeth in {} of {} static frames (up to {:.1} mm; \
+             the area function stops it at occlusion, MNI and the tongue points do not: a \
+             known model defect, see README)",
+            s.jaw_through_teeth_frames, s.refined_frames, s.max_jaw_through_teeth_mm
+        );
     }
     if let Some(n) = &s.note {
         println!("  note: {n}");

@@ -155,6 +155,12 @@ pub struct InversionSettings {
     /// arctic_a0007 the estimate (1.10) lowered the F3 misfit but raised F2's, so it is not
     /// the default.
     pub formant_scale: Option<f64>,
+    /// The refinement keeps the lower incisor tip below the occlusion limit of the upper
+    /// teeth (a linear inequality in each QP, and no step that takes the jaw further
+    /// through the teeth): the mechanical model has no tooth contact (README, "Known
+    /// defect"). A frame that starts through the teeth (its path entry is) may not go
+    /// further.
+    pub keep_jaw_out_of_teeth: bool,
 }
 
 /// Range and step of the estimated formant scale.
@@ -185,6 +191,7 @@ impl Default for InversionSettings {
             dynamic_hold_refinements: crate::control::HoldSettings::default().refinements,
             dynamic_feedforward: false,
             formant_scale: Some(1.0),
+            keep_jaw_out_of_teeth: true,
         }
     }
 }
@@ -265,10 +272,24 @@ pub struct Problem<'a> {
 
 impl<'a> Problem<'a> {
     /// Check that the codebook fits the model and set up bounds from the default sampling.
+    /// Entries whose jaw is through the upper teeth are not candidates (see
+    /// [`Problem::new_with`]).
     pub fn new(
         forward: &'a ModelForward,
         speaker: &Speaker,
         codebook: &'a Codebook,
+    ) -> Result<Self, InverseError> {
+        Self::new_with(forward, speaker, codebook, true)
+    }
+
+    /// [`Problem::new`]; with `exclude_jaw_through_teeth`, codebook entries whose MNI is above
+    /// the occlusion limit of the upper teeth (the mechanical jaw closed through them; README,
+    /// "Known defect") are left out of the candidate search.
+    pub fn new_with(
+        forward: &'a ModelForward,
+        speaker: &Speaker,
+        codebook: &'a Codebook,
+        exclude_jaw_through_teeth: bool,
     ) -> Result<Self, InverseError> {
         use crate::codebook::ForwardModel;
         let layout = forward.layout();
@@ -293,7 +314,24 @@ impl<'a> Problem<'a> {
             .iter()
             .filter_map(|n| layout.point_index(n))
             .collect();
-        let index = FormantIndex::new(codebook, FormantSpace::default())?;
+        let mni = layout.point_index("MNI");
+        let grid = forward.grid();
+        let through_teeth = |e: &crate::codebook::EntryView<'_>| -> bool {
+            mni.is_some_and(|k| {
+                let p = e.point(k);
+                let (x_cm, y_cm) = (p[0] as f64 / 10.0, p[1] as f64 / 10.0);
+                y_cm > grid.occlusion_limit_y_cm(x_cm)
+            })
+        };
+        let index = FormantIndex::from_formants(
+            FormantSpace::default(),
+            codebook.iter().enumerate().filter_map(|(i, e)| {
+                if !e.flags.is_valid() || (exclude_jaw_through_teeth && through_teeth(&e)) {
+                    return None;
+                }
+                Some((i, [0, 1, 2].map(|k| e.formants[k] as f64)))
+            }),
+        )?;
         if index.is_empty() {
             return Err(InverseError::CodebookMismatch(
                 "the codebook has no valid entries".into(),

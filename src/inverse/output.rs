@@ -53,6 +53,12 @@ pub struct InversionFrame {
     pub points_mm: Option<BTreeMap<String, [f64; 2]>>,
     /// Largest mesh volume error of the static shape (fraction; static frames only).
     pub max_volume_error: Option<f64>,
+    /// How far (mm) the static shape's lower incisor tip is above the highest place the
+    /// upper teeth allow (static frames only; 0 when it is not). The mechanical model has no
+    /// tooth contact: its jaw can close through the teeth, the area function then stops the
+    /// jaw at occlusion, but MNI and the tongue points are the mechanical ones (a known
+    /// defect; README, "Known defects").
+    pub jaw_through_teeth_mm: Option<f64>,
     /// Gauss-Newton steps accepted (static frames only).
     pub refinement_steps: Option<usize>,
     /// Dynamic re-simulation at this time (when run).
@@ -84,6 +90,10 @@ pub struct InversionSummary {
     /// speaker's tract is the model's shortened by this factor; shapes and points are the
     /// model anatomy's).
     pub formant_scale: f64,
+    /// Static frames whose jaw is through the upper teeth ([`InversionFrame::jaw_through_teeth_mm`]
+    /// above [`JAW_THROUGH_TEETH_REPORT_MM`]), and the largest closure of any (mm).
+    pub jaw_through_teeth_frames: usize,
+    pub max_jaw_through_teeth_mm: f64,
     pub note: Option<String>,
 }
 
@@ -105,6 +115,10 @@ pub struct Inversion {
     #[serde(skip)]
     pub static_positions: Vec<Option<Vec<crate::model::V3>>>,
 }
+
+/// Closures through the teeth (mm) counted in [`InversionSummary::jaw_through_teeth_frames`]:
+/// above the refinement's linearisation slack ([`super::refine::JAW_SLACK_CM`]).
+pub const JAW_THROUGH_TEETH_REPORT_MM: f64 = 0.1;
 
 /// Codebook point names of the model's named points (T1-T4, MNI, MNM).
 pub const MODEL_POINT_NAMES: [(&str, &str); 6] = [
@@ -211,6 +225,7 @@ pub fn assemble(
             area_function: None,
             points_mm: None,
             max_volume_error: None,
+            jaw_through_teeth_mm: None,
             refinement_steps: None,
             dynamic: None,
         };
@@ -243,6 +258,9 @@ pub fn assemble(
                 area_function: Some(area),
                 points_mm: Some(points),
                 max_volume_error: Some(vol),
+                jaw_through_teeth_mm: Some(
+                    10.0 * problem.forward.grid().jaw_through_teeth_cm(&r.positions),
+                ),
                 refinement_steps: Some(r.steps),
                 ..base
             }
@@ -288,6 +306,11 @@ pub fn assemble(
             .zip(&track.frames)
             .filter_map(|(r, f)| r.as_ref().map(|r| (&r.data.formants, &f.formants_hz))),
     );
+    let through: Vec<f64> = frames
+        .iter()
+        .filter_map(|f| f.jaw_through_teeth_mm)
+        .filter(|&d| d > JAW_THROUGH_TEETH_REPORT_MM)
+        .collect();
     let usable_frames = track.frames.iter().filter(|f| usable(f)).count();
     let note = if voiced == 0 {
         Some("no voiced frames: nothing to invert (the recording is silent or unvoiced)".into())
@@ -321,6 +344,11 @@ pub fn assemble(
             dynamic_mean_formant_error_pct: None,
             elapsed_s: 0.0,
             formant_scale: 1.0,
+            jaw_through_teeth_frames: through.len(),
+            max_jaw_through_teeth_mm: frames
+                .iter()
+                .filter_map(|f| f.jaw_through_teeth_mm)
+                .fold(0.0, f64::max),
             note,
         },
         frames,

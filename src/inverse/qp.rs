@@ -47,6 +47,19 @@ pub struct StepProblem<'a> {
     pub radius: f64,
     /// Shape anchor term (`None`: no anchor).
     pub anchor: Option<Anchor<'a>>,
+    /// The teeth: the linearised rise of the lower incisor tip stays within this headroom
+    /// (`None`: no limit).
+    pub jaw_limit: Option<JawLimit<'a>>,
+}
+
+/// The linearised tooth limit of a step: `rise . d <= headroom_cm`.
+#[derive(Debug, Clone)]
+pub struct JawLimit<'a> {
+    /// How far (cm) the lower incisor tip may still rise (0 when it is at or through the
+    /// teeth: it may not rise further).
+    pub headroom_cm: f64,
+    /// d(incisor tip height)/da_j (cm per activation unit), one per free muscle.
+    pub rise_cm: &'a [f64],
 }
 
 /// Coordinates of the anchored points: x and y of T1-T4 (mm).
@@ -144,6 +157,7 @@ pub fn solve_step(p: &StepProblem<'_>) -> Result<QpStep, InverseError> {
         || p.lower.len() != n
         || p.upper.len() != n
         || p.anchor.as_ref().is_some_and(|a| a.jacobian.len() != n)
+        || p.jaw_limit.as_ref().is_some_and(|j| j.rise_cm.len() != n)
     {
         return Err(InverseError::Settings("QP dimensions disagree".into()));
     }
@@ -210,6 +224,12 @@ pub fn solve_step(p: &StepProblem<'_>) -> Result<QpStep, InverseError> {
     }
     b.extend_from_slice(&u);
     b.extend(l.iter().map(|v| -v));
+    // The tooth limit as one more row: rise . d <= headroom.
+    let jaw = p.jaw_limit.as_ref();
+    if let Some(j) = jaw {
+        b.push(j.headroom_cm.max(0.0));
+    }
+    let rows = b.len();
     let mut colptr = vec![0usize];
     let mut rowval = Vec::new();
     let mut nzval = Vec::new();
@@ -218,10 +238,14 @@ pub fn solve_step(p: &StepProblem<'_>) -> Result<QpStep, InverseError> {
         nzval.push(1.0);
         rowval.push(n + j);
         nzval.push(-1.0);
+        if let Some(r) = jaw.map(|jl| jl.rise_cm[j]).filter(|r| *r != 0.0) {
+            rowval.push(2 * n);
+            nzval.push(r);
+        }
         colptr.push(rowval.len());
     }
-    let acsc = CscMatrix::new(2 * n, n, colptr, rowval, nzval);
-    let cones = [NonnegativeConeT(2 * n)];
+    let acsc = CscMatrix::new(rows, n, colptr, rowval, nzval);
+    let cones = [NonnegativeConeT(rows)];
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(100)

@@ -6,11 +6,18 @@ use rayon::prelude::*;
 
 use super::candidates::formant_cost;
 use super::linearise::{Linearisation, LinearisationWorkspace};
-use super::qp::{objective_with_offset, solve_step, Anchor, QpStatus, StepProblem, ANCHOR_DIM};
+use super::qp::{
+    objective_with_offset, solve_step, Anchor, JawLimit, QpStatus, StepProblem, ANCHOR_DIM,
+};
 use super::{InverseError, InversionSettings, Problem, Progress};
 use crate::analysis::Track;
 use crate::codebook::{EntryData, N_FORMANTS};
 use crate::model::V3;
+
+/// How far (cm) a refinement step's static solve may leave the lower incisor tip through the
+/// teeth when the frame started clear of them: the limit is linearised in the QP, so the
+/// re-solved jaw can overshoot it a little.
+pub const JAW_SLACK_CM: f64 = 0.005;
 
 /// One refined frame: the MAP, its static equilibrium and what it produces.
 #[derive(Debug, Clone)]
@@ -112,6 +119,8 @@ fn refine_block(
     let free = &problem.free;
     let pick = |map: &[f64]| -> Vec<f64> { free.iter().map(|&i| map[i]).collect() };
     let anchored = AnchoredPoints::new(problem);
+    let grid = forward.grid();
+    let incisors = forward.model.body.incisor_nodes();
     for &t in frames {
         let measured = track.frames[t].formants_hz;
         let entry = path[t].expect("blocks hold path frames");
@@ -155,6 +164,9 @@ fn refine_block(
         let prev_free = prev.map(|p| pick(&p.map));
         let anchor_mm = anchored.of_entry(problem, entry);
         let offset_of = |d: &EntryData| anchored.offset(d, &anchor_mm);
+        // How far the jaw may be through the teeth after a step: where the frame started (a
+        // path entry can be), or the slack of the linearised limit.
+        let allowed_through = grid.jaw_through_teeth_cm(&x).max(JAW_SLACK_CM);
         let mut radius = settings.trust_radius;
         let mut steps = 0;
         let mut qp_worst = QpStatus::Solved;
@@ -192,6 +204,13 @@ fn refine_block(
                 &mut upper,
             );
             let anchor_jac = anchored.jacobian(l);
+            // The teeth: the lower incisor tip may rise only as far as the occlusion limit.
+            let clearance = grid.jaw_clearance_cm(&x);
+            let rise: Vec<f64> = l
+                .d_positions
+                .iter()
+                .map(|dx| 0.5 * (dx[incisors[0]].y + dx[incisors[1]].y))
+                .collect();
             let base = StepProblem {
                 current: &cur,
                 previous: prev_free.as_deref(),
@@ -208,6 +227,10 @@ fn refine_block(
                     offset_mm: offset_of(&data),
                     jacobian: &anchor_jac,
                     weight: settings.lambda_anchor_per_mm2,
+                }),
+                jaw_limit: settings.keep_jaw_out_of_teeth.then(|| JawLimit {
+                    headroom_cm: clearance,
+                    rise_cm: &rise,
                 }),
             };
             let obj = objective_with_offset(&base, &data.formants, &cur, Some(&offset_of(&data)));
@@ -231,6 +254,11 @@ fn refine_block(
                 }
                 let guess = l.predict_positions(&x, &step.delta);
                 let (d2, x2) = forward.evaluate_from(&trial, Some(&guess));
+                // A step that takes the jaw (further) through the teeth is not taken.
+                let x2 = x2.filter(|x2| {
+                    !settings.keep_jaw_out_of_teeth
+                        || grid.jaw_through_teeth_cm(x2) <= allowed_through
+                });
                 if let Some(x2) = x2.filter(|_| d2.flags.is_valid()) {
                     let obj2 = objective_with_offset(
                         &p,

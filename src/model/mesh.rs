@@ -649,6 +649,11 @@ impl Body {
         6.0 * self.condyle_cubic * dx + 2.0 * self.condyle_quadratic
     }
 
+    /// The lower incisor nodes (right, left): their mean is the lower incisor tip.
+    pub fn incisor_nodes(&self) -> [usize; 2] {
+        [jaw_node(0, 0), jaw_node(1, 0)]
+    }
+
     pub fn condyle_path_y(&self, side: usize, x: f64) -> (f64, f64) {
         let r = self.rest[self.condyles[side]];
         let dx = x - r.x;

@@ -585,6 +585,25 @@ impl TractGrid {
         }
     }
 
+    /// How far (cm) the mechanical model's lower incisor tip (midsagittal) is above the
+    /// highest place the upper teeth allow (0 when it is not): the closure through the teeth
+    /// that the area function undoes (see the module docs).
+    pub fn jaw_through_teeth_cm(&self, x: &[V3]) -> f64 {
+        (-self.jaw_clearance_cm(x)).max(0.0)
+    }
+
+    /// Highest lower-incisor tip (y, cm) the upper teeth allow at horizontal position `x` (cm).
+    pub fn occlusion_limit_y_cm(&self, x: f64) -> f64 {
+        self.incisor_limit_y(x)
+    }
+
+    /// Signed distance (cm) of the lower incisor tip below the highest place the upper teeth
+    /// allow (negative: through the teeth).
+    pub fn jaw_clearance_cm(&self, x: &[V3]) -> f64 {
+        let inc = (x[jaw_node(0, 0)] + x[jaw_node(1, 0)]) * 0.5;
+        self.incisor_limit_y(inc.x) - inc.y
+    }
+
     /// The lower incisor tip (midsagittal) stopped by the upper teeth, and whether it had to be.
     fn lower_incisor(&self, x: &[V3]) -> (V2, bool) {
         let inc = (x[jaw_node(0, 0)] + x[jaw_node(1, 0)]) * 0.5;
