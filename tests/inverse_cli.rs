@@ -308,3 +308,53 @@ fn bad_input_exits_2_without_output() {
         assert_fails_cleanly(&a, &out, expect);
     }
 }
+
+#[test]
+fn the_jaw_stays_out_of_the_teeth_unless_allowed() {
+    // arctic_a0007: with the jaw allowed through the teeth (as the mechanical model lets it),
+    // the inversion puts it there in about half of the frames (README, "Known defect").
+    let dir = temp_dir("teeth");
+    let speech = Path::new(env!("CARGO_MANIFEST_DIR")).join("corpora/arctic_a0007.wav");
+    let run = |extra: &[&str], name: &str| -> (serde_json::Value, String) {
+        let out = dir.join(name);
+        let mut args = vec![
+            "invert",
+            s(&speech),
+            "--dynamic-iterations",
+            "0",
+            "--out",
+            s(&out),
+            "--quiet",
+        ];
+        args.extend_from_slice(extra);
+        let o = vtinv(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (json(&out), String::from_utf8_lossy(&o.stdout).into_owned())
+    };
+    let deepest = |r: &serde_json::Value| -> f64 {
+        r["frames"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|f| f["jaw_through_teeth_mm"].as_f64())
+            .fold(0.0, f64::max)
+    };
+    let (kept, kept_out) = run(&[], "kept.json");
+    let (allowed, allowed_out) = run(&["--allow-jaw-through-teeth"], "allowed.json");
+    // Premise: this recording does drive the unconstrained jaw through the teeth.
+    let n_allowed = allowed["summary"]["jaw_through_teeth_frames"]
+        .as_u64()
+        .unwrap();
+    assert!(
+        n_allowed > 20,
+        "only {n_allowed} frames through the teeth when allowed"
+    );
+    assert!(deepest(&allowed) > 2.0 && allowed_out.contains("jaw through the upper teeth"));
+    // The default keeps it out (within the refinement's slack) and does not warn.
+    assert_eq!(kept["summary"]["jaw_through_teeth_frames"], 0);
+    assert!(deepest(&kept) <= vtinv::inverse::output::JAW_THROUGH_TEETH_REPORT_MM);
+    assert!(
+        !kept_out.contains("jaw through the upper teeth"),
+        "{kept_out}"
+    );
+}

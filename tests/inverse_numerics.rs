@@ -227,7 +227,18 @@ fn the_tooth_row_keeps_the_linearised_incisor_below_the_teeth() {
             "headroom {h}: the step lifts the incisor by {}",
             dot(&limited.delta)
         );
-        // The limit costs misfit: the limited step's objective is no better.
-        assert!(limited.predicted >= free.predicted - 1e-12);
+        // The free step violates the row, so the optimum lies on it (not merely inside:
+        // a solver that returned no step at all would not pass).
+        assert!(
+            (dot(&limited.delta) - allowed).abs() < 1e-6,
+            "headroom {h}: the row is not active ({} vs {allowed})",
+            dot(&limited.delta)
+        );
+        assert!(limited.predicted < solve_step_value_at_zero(&base) - 1e-9);
     }
+}
+
+/// Objective of a step problem at d = 0 (no step).
+fn solve_step_value_at_zero(p: &StepProblem<'_>) -> f64 {
+    objective(p, &p.model_hz, p.current)
 }

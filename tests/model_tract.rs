@@ -334,15 +334,17 @@ fn the_teeth_stop_a_jaw_closed_through_them() {
     );
     check_valid("TEa", &t);
     assert!(t.teeth_clenched && t.lips.jaw_opening_cm > raw);
-    // How far through the teeth it went is reported (the inversion's `jaw_through_teeth_mm`):
-    // at least the opening the stop gave back, and nothing at rest.
+    // How far through the teeth it went (the inversion's `jaw_through_teeth_mm`): the known
+    // defect is large, about a centimetre under TEa alone (this fails once the mechanics get
+    // a tooth contact, which is then the fix to document); nothing at rest, where the lower
+    // tip is 6 mm below the upper one.
     let through = grid.jaw_through_teeth_cm(&s.positions);
     assert!(
-        through >= t.lips.jaw_opening_cm - raw - 1e-9 && through > 0.0,
-        "through the teeth {through} cm, opening given back {} cm",
-        t.lips.jaw_opening_cm - raw
+        through > 0.5,
+        "TEa closes the jaw {through} cm through the teeth"
     );
     assert_eq!(grid.jaw_through_teeth_cm(&m.body.rest), 0.0);
+    assert!(grid.jaw_clearance_cm(&m.body.rest) > 0.4);
     if s.contacts == 0 {
         assert!(!t.closure, "clenched teeth alone must not close the tract");
     }

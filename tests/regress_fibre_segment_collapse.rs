@@ -9,6 +9,8 @@
 //! arctic_a0007. The segments are now `sqrt(|d|^2 + delta^2)` long
 //! (`model::params::fibre_segment_length`).
 
+use vtinv::model::assembly::MatrixValues;
+use vtinv::model::forces::MatrixCoefficients;
 use vtinv::model::mesh::tongue_node;
 use vtinv::model::params::{fibre_segment_length, FIBRE_SEGMENT_SMOOTHING};
 use vtinv::model::{static_equilibrium, Model, StaticSettings, StaticSolution, StaticStatus, V3};
@@ -167,4 +169,90 @@ fn energy_is_smooth_where_a_segment_has_collapsed() {
         (right - left).abs() < allowed,
         "energy slopes through the collapsed segment: left {left:.4e}, right {right:.4e} erg/cm"
     );
+}
+
+#[test]
+fn assembled_forces_and_tangent_are_exact_at_a_collapsed_segment() {
+    // The system's own force and tangent (not the helper) at the equilibrium of the stalled
+    // MAP, where IL's last segment is shorter than the smoothing: force = -grad(energy) and
+    // tangent = d(force), by central differences along a direction that moves the
+    // segment's two anchors towards and past each other.
+    const FORCE_REL_TOL: f64 = 1e-5;
+    const TANGENT_REL_TOL: f64 = 1e-4;
+    let (model, sol) = stalled_map_equilibrium();
+    let sys = &model.system;
+    let nr = sys.pattern.n;
+    let n = sol.positions.len();
+    let mut q0 = vec![0.0; nr];
+    sys.dofs.restrict(&sol.positions, &mut q0);
+    let eval = |q: &[f64], mat: Option<&mut MatrixValues>| -> (Vec<f64>, f64) {
+        let mut x = vec![V3::zeros(); n];
+        sys.dofs.expand(q, &mut x);
+        let mut f = vec![V3::zeros(); n];
+        let nf = model.body.fibres.len();
+        let (mut mw, mut ln) = (vec![0.0; nf], vec![0.0; nf]);
+        sys.evaluate(
+            &model.body,
+            &x,
+            None,
+            &STALLED_MAP,
+            None,
+            &mut mw,
+            &mut ln,
+            &mut f,
+            mat.map(|a| {
+                (
+                    a,
+                    MatrixCoefficients {
+                        mass: 0.0,
+                        damping: 0.0,
+                        stiffness: 1.0,
+                        exact_geometric: true,
+                    },
+                )
+            }),
+        );
+        let mut r = vec![0.0; nr];
+        sys.dofs.project_forces(&f, &mut r);
+        (r, sys.energy(&model.body, &x, &STALLED_MAP))
+    };
+    let mut k = MatrixValues::zeros(&sys.pattern);
+    let (f0, _) = eval(&q0, Some(&mut k));
+    let [a, b] = COLLAPSING.map(|(p, r, g)| tongue_node(p, r, g));
+    let pinned =
+        |i: usize| i % 3 == 2 && sys.dofs.target[sys.dofs.representative[i / 3]].z_sign == 0.0;
+    let mut d: Vec<f64> = (0..nr)
+        .map(|i| {
+            if pinned(i) {
+                0.0
+            } else {
+                1e-2 * ((((i * 2654435761) % 1000) as f64 / 500.0) - 1.0)
+            }
+        })
+        .collect();
+    let towards = (sol.positions[b] - sol.positions[a]).normalize();
+    let ra = 3 * sys.dofs.target[a].reduced;
+    for c in 0..3 {
+        d[ra + c] = towards[c];
+    }
+    let h = 1e-6;
+    let step = |s: f64| -> Vec<f64> { q0.iter().zip(&d).map(|(x, y)| x + s * y).collect() };
+    let (fp, ep) = eval(&step(h), None);
+    let (fm, em) = eval(&step(-h), None);
+    let de = (ep - em) / (2.0 * h);
+    let fd: f64 = -f0.iter().zip(&d).map(|(x, y)| x * y).sum::<f64>();
+    assert!(
+        (de - fd).abs() <= FORCE_REL_TOL * fd.abs() + 1e-3,
+        "energy slope {de} vs -f.d {fd}"
+    );
+    let mut kd = vec![0.0; nr];
+    k.mul_vec(&sys.pattern, &d, &mut kd);
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in (0..nr).filter(|&i| !pinned(i)) {
+        let fdi = -(fp[i] - fm[i]) / (2.0 * h);
+        num += (fdi - kd[i]).powi(2);
+        den += fdi * fdi;
+    }
+    let rel = (num / den).sqrt();
+    assert!(rel < TANGENT_REL_TOL, "tangent vs finite differences: {rel}");
 }

@@ -66,6 +66,10 @@ pub struct EvalArgs {
     /// Maximum formant of the analysis (Hz), or `auto` (chosen per recording, as `invert`).
     #[arg(long, default_value = "5000", allow_negative_numbers = true)]
     pub max_formant: String,
+    /// Let the inversion close the jaw through the upper teeth (as `invert
+    /// --allow-jaw-through-teeth`).
+    #[arg(long)]
+    pub allow_jaw_through_teeth: bool,
     /// Closed-phase refit of the LPC on voiced frames: the fraction of each glottal period
     /// after a closure that the refit uses (0: off, the energy-weighted fit only, closer to
     /// Praat; see README, Formant and F0 analysis).
@@ -84,6 +88,8 @@ struct Shared {
     palate: (Vec<Point>, Vec<Point>),
     /// `--max-formant` (`None`: chosen per recording).
     max_formant: Option<f64>,
+    /// `--allow-jaw-through-teeth`.
+    allow_jaw_through_teeth: bool,
 }
 
 struct Anatomy {
@@ -155,6 +161,7 @@ fn load_shared(args: &EvalArgs, with_codebook: bool) -> Result<Shared, Error> {
         codebook,
         palate,
         max_formant: super::parse_max_formant(&args.max_formant)?,
+        allow_jaw_through_teeth: args.allow_jaw_through_teeth,
     })
 }
 
@@ -191,13 +198,21 @@ fn invert_wav(shared: &Shared, wav: &Path, settings: &AnalysisSettings) -> Resul
         .codebook
         .as_ref()
         .expect("codebook loaded for inversions");
-    let problem = Problem::new(&shared.forward, &shared.speaker, codebook)?;
+    let problem = Problem::new_with(
+        &shared.forward,
+        &shared.speaker,
+        codebook,
+        !shared.allow_jaw_through_teeth,
+    )?;
     let (track, _) =
         super::analyse_for_inversion(wav, ChannelSelect::Mix, settings, shared.max_formant)?;
     let inv = inverse::invert(
         &problem,
         &track,
-        &InversionSettings::default(),
+        &InversionSettings {
+            keep_jaw_out_of_teeth: !shared.allow_jaw_through_teeth,
+            ..Default::default()
+        },
         &|_, _, _| {},
     )?;
     if inv.summary.refined_frames == 0 {

@@ -19,7 +19,9 @@
 //!    (clarabel, [`qp`]) with continuity towards the previous frame, a small effort term and a
 //!    shape anchor (the tongue points stay near the path's entry where the formants do not
 //!    decide the shape);
-//!    the step is accepted only if the re-solved equilibrium lowers the objective. Voiced
+//!    the step is accepted only if the re-solved equilibrium lowers the objective. By default
+//!    the jaw is kept out of the upper teeth (no candidates with it through them, one more
+//!    QP row on the lower incisor's rise, no step deeper through them). Voiced
 //!    runs are cut into blocks of fixed length that are refined in parallel (rayon); block
 //!    boundaries depend only on the frames, so the result does not depend on the thread
 //!    count.
@@ -268,6 +270,9 @@ pub struct Problem<'a> {
     pub muscle_names: Vec<String>,
     /// Codebook point indices of T1-T4 and MNI (for the jump price).
     pub jump_points: Vec<usize>,
+    /// Entries with the jaw through the upper teeth are left out of the search
+    /// ([`Problem::new_with`]); must agree with [`InversionSettings::keep_jaw_out_of_teeth`].
+    pub excludes_jaw_through_teeth: bool,
 }
 
 impl<'a> Problem<'a> {
@@ -347,6 +352,7 @@ impl<'a> Problem<'a> {
             antagonists: spec.antagonists.clone(),
             muscle_names: layout.muscle_names.clone(),
             jump_points,
+            excludes_jaw_through_teeth: exclude_jaw_through_teeth,
         })
     }
 
@@ -371,6 +377,13 @@ pub fn invert(
     progress: Progress<'_>,
 ) -> Result<Inversion, InverseError> {
     settings.validate()?;
+    if settings.keep_jaw_out_of_teeth != problem.excludes_jaw_through_teeth {
+        return Err(InverseError::Settings(format!(
+            "keep_jaw_out_of_teeth is {} but the problem was set up with \
+             exclude_jaw_through_teeth = {} (use Problem::new_with with the same choice)",
+            settings.keep_jaw_out_of_teeth, problem.excludes_jaw_through_teeth
+        )));
+    }
     let scale = match settings.formant_scale {
         Some(f) => f,
         None => estimate_formant_scale(problem, track, settings),

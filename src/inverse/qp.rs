@@ -16,7 +16,8 @@
 //!
 //! subject to `lo <= a + d <= hi` (the muscles' ranges; an antagonist locked out has
 //! `hi = 0`) and the trust region `|d_j| <= radius`. Both are boxes, written for clarabel as
-//! the linear inequalities `d <= u`, `-d <= -l` on the non-negative cone.
+//! the linear inequalities `d <= u`, `-d <= -l` on the non-negative cone. Optionally one more
+//! row keeps the jaw out of the upper teeth: `rise . d <= headroom` ([`JawLimit`]).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{

@@ -135,7 +135,8 @@ fn refine_block(
             formant_cost(&cbf, &measured, &settings.formant_weights)
         };
         // Start: the previous refined frame (continuity, exact warm start) or, at a block
-        // start, the path's codebook entry solved from rest (as the codebook was built).
+        // start, the path's codebook entry solved from rest (the codebook's build warm-starts
+        // within groups, so this equilibrium can differ from the stored entry's).
         let mut state = match prev {
             Some(p) => Some((p.map.clone(), p.positions.clone(), p.data.clone())),
             None => {
@@ -149,6 +150,12 @@ fn refine_block(
             let carry = formant_cost(&d.formants, &measured, &settings.formant_weights);
             if seed < 0.25 * carry && carry > settings.objective_tolerance {
                 let (d2, x2) = forward.evaluate_from(&cb_map, Some(x));
+                // A warm-started solve can land in another equilibrium than the entry's:
+                // not one deeper through the teeth than the state carried on.
+                let limit = grid.jaw_through_teeth_cm(x).max(JAW_SLACK_CM);
+                let x2 = x2.filter(|x2| {
+                    !settings.keep_jaw_out_of_teeth || grid.jaw_through_teeth_cm(x2) <= limit
+                });
                 if let Some(x2) = x2.filter(|_| d2.flags.is_valid()) {
                     let c2 = formant_cost(&d2.formants, &measured, &settings.formant_weights);
                     if c2 < carry {
@@ -204,12 +211,18 @@ fn refine_block(
                 &mut upper,
             );
             let anchor_jac = anchored.jacobian(l);
-            // The teeth: the lower incisor tip may rise only as far as the occlusion limit.
+            // The teeth: the lower incisor tip may rise only as far as the occlusion limit,
+            // which itself rises or falls as the tip moves forward (the clearance is
+            // limit(x) - y; its linearised loss per activation unit is dy - limit' dx).
             let clearance = grid.jaw_clearance_cm(&x);
+            let slope = grid.occlusion_limit_slope(grid.lower_incisor_tip(&x).x);
             let rise: Vec<f64> = l
                 .d_positions
                 .iter()
-                .map(|dx| 0.5 * (dx[incisors[0]].y + dx[incisors[1]].y))
+                .map(|dx| {
+                    let tip = (dx[incisors[0]] + dx[incisors[1]]) * 0.5;
+                    tip.y - slope * tip.x
+                })
                 .collect();
             let base = StepProblem {
                 current: &cur,

@@ -850,7 +850,8 @@ impl System {
             let track_grad = muscle_tangent && matrix.is_some() && fnodes.nodes.len() <= 24;
             for k in 0..n_anchor - 1 {
                 // u = grad of the smoothed segment length (|u| < 1); the geometric block
-                // below, (I - u u^T) T / len, is then exactly T times its Hessian.
+                // below, (I - u u^T) T / len, is then exactly T times its Hessian (for
+                // T >= 0; a compressed strap's negative part is clipped).
                 let (len, u) = params::fibre_segment_length(&(pts[k + 1] - pts[k]));
                 let seg = &self.segments[seg_iter];
                 debug_assert!(seg.fibre == fi && seg.index == k);

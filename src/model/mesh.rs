@@ -536,7 +536,12 @@ impl Body {
                         .map(|(spec, plane)| resolve(spec, *plane))
                         .collect::<Result<Vec<_>, _>>()?;
                     let rest_length = chain_length(anchors.iter().map(|a| a.position(&rest)));
-                    if rest_length < 0.05 {
+                    // The plain length: each smoothed segment counts at least 0.2 mm.
+                    let plain: f64 = anchors
+                        .windows(2)
+                        .map(|w| (w[1].position(&rest) - w[0].position(&rest)).norm())
+                        .sum();
+                    if plain < 0.05 {
                         return Err(bad(format!(
                             "muscle '{}' has a fibre shorter than 0.5 mm",
                             m.name

@@ -597,6 +597,19 @@ impl TractGrid {
         self.incisor_limit_y(x)
     }
 
+    /// d(occlusion limit)/dx at `x` (the limit is piecewise linear; the slope of the piece
+    /// the lower tip moves into when it comes forward, i.e. the right-hand derivative).
+    pub fn occlusion_limit_slope(&self, x: f64) -> f64 {
+        let h = 1e-6;
+        (self.incisor_limit_y(x + h) - self.incisor_limit_y(x)) / h
+    }
+
+    /// The lower incisor tip (midsagittal mean of the two incisor nodes, cm).
+    pub fn lower_incisor_tip(&self, x: &[V3]) -> V2 {
+        let inc = (x[jaw_node(0, 0)] + x[jaw_node(1, 0)]) * 0.5;
+        V2::new(inc.x, inc.y)
+    }
+
     /// Signed distance (cm) of the lower incisor tip below the highest place the upper teeth
     /// allow (negative: through the teeth).
     pub fn jaw_clearance_cm(&self, x: &[V3]) -> f64 {
