@@ -254,5 +254,8 @@ fn assembled_forces_and_tangent_are_exact_at_a_collapsed_segment() {
         den += fdi * fdi;
     }
     let rel = (num / den).sqrt();
-    assert!(rel < TANGENT_REL_TOL, "tangent vs finite differences: {rel}");
+    assert!(
+        rel < TANGENT_REL_TOL,
+        "tangent vs finite differences: {rel}"
+    );
 }
