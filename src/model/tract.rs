@@ -613,13 +613,13 @@ impl TractGrid {
     /// Signed distance (cm) of the lower incisor tip below the highest place the upper teeth
     /// allow (negative: through the teeth).
     pub fn jaw_clearance_cm(&self, x: &[V3]) -> f64 {
-        let inc = (x[jaw_node(0, 0)] + x[jaw_node(1, 0)]) * 0.5;
+        let inc = self.lower_incisor_tip(x);
         self.incisor_limit_y(inc.x) - inc.y
     }
 
     /// The lower incisor tip (midsagittal) stopped by the upper teeth, and whether it had to be.
     fn lower_incisor(&self, x: &[V3]) -> (V2, bool) {
-        let inc = (x[jaw_node(0, 0)] + x[jaw_node(1, 0)]) * 0.5;
+        let inc = self.lower_incisor_tip(x);
         let lim = self.incisor_limit_y(inc.x);
         (V2::new(inc.x, inc.y.min(lim)), inc.y > lim)
     }
