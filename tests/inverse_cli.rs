@@ -106,6 +106,18 @@ fn outputs_follow_the_documented_format() {
         through, 0,
         "{through} static frames with the jaw through the teeth"
     );
+    // The re-simulation's jaw is reported, frame by frame and in the summary.
+    let limit = vtinv::inverse::output::JAW_THROUGH_TEETH_REPORT_MM;
+    let dynamic_through = frames
+        .iter()
+        .filter(|f| f["dynamic"]["jaw_through_teeth_mm"].as_f64().unwrap() > limit)
+        .count();
+    assert_eq!(
+        r["summary"]["dynamic_jaw_through_teeth_frames"]
+            .as_u64()
+            .unwrap() as usize,
+        dynamic_through
+    );
     let targets = r["targets"].as_array().unwrap();
     assert!(!targets.is_empty());
     for t in targets {

@@ -270,6 +270,13 @@ fn print_summary(inv: &Inversion, input: &Path, duration_s: f64) {
             s.jaw_through_teeth_frames, s.refined_frames, s.max_jaw_through_teeth_mm
         );
     }
+    if let Some(n) = s.dynamic_jaw_through_teeth_frames.filter(|&n| n > 0) {
+        println!(
+            "  dynamic re-simulation: jaw through the upper teeth in {n} of {} frames (its jaw \
+             is not limited; see README)",
+            s.frames
+        );
+    }
     if let Some(n) = &s.note {
         println!("  note: {n}");
     }

@@ -273,6 +273,7 @@ pub fn resimulate(
             Ok(DynamicFrame {
                 formants_model_hz: formants,
                 points_mm: pts,
+                jaw_through_teeth_mm: 10.0 * forward.grid().jaw_through_teeth_cm(&x),
             })
         })
         .collect::<Result<_, _>>()?;
@@ -285,6 +286,14 @@ pub fn resimulate(
     }
     inversion.summary.dynamic_mean_formant_error_pct =
         Some(mean_errors_pct(pairs.iter().map(|(a, b)| (a, b))));
+    inversion.summary.dynamic_jaw_through_teeth_frames = Some(
+        inversion
+            .frames
+            .iter()
+            .filter_map(|f| f.dynamic.as_ref())
+            .filter(|d| d.jaw_through_teeth_mm > super::output::JAW_THROUGH_TEETH_REPORT_MM)
+            .count(),
+    );
     inversion.targets = ins
         .iter()
         .zip(&targets)

@@ -35,6 +35,9 @@ pub struct AreaOut {
 pub struct DynamicFrame {
     pub formants_model_hz: Option<[f64; N_FORMANTS]>,
     pub points_mm: BTreeMap<String, [f64; 2]>,
+    /// As [`InversionFrame::jaw_through_teeth_mm`], for the re-simulated shape (the dynamic
+    /// model's jaw is not limited, only reported).
+    pub jaw_through_teeth_mm: f64,
 }
 
 /// One frame of the result.
@@ -84,6 +87,9 @@ pub struct InversionSummary {
     pub mean_formant_error_pct: [Option<f64>; N_FORMANTS],
     /// Same for the dynamic re-simulation over the same frames (when run).
     pub dynamic_mean_formant_error_pct: Option<[Option<f64>; N_FORMANTS]>,
+    /// Frames whose re-simulated jaw is through the upper teeth (above
+    /// [`JAW_THROUGH_TEETH_REPORT_MM`]; when the re-simulation ran).
+    pub dynamic_jaw_through_teeth_frames: Option<usize>,
     pub elapsed_s: f64,
     /// Speaker normalisation factor: measured formants were matched after division by it;
     /// model formants are reported multiplied by it and section lengths divided by it (the
@@ -342,6 +348,7 @@ pub fn assemble(
             refined_frames,
             mean_formant_error_pct: errors,
             dynamic_mean_formant_error_pct: None,
+            dynamic_jaw_through_teeth_frames: None,
             elapsed_s: 0.0,
             formant_scale: 1.0,
             jaw_through_teeth_frames: through.len(),
