@@ -316,39 +316,8 @@ fn forces_are_minus_the_energy_gradient_and_the_tangent_is_their_derivative() {
     let nr = sys.pattern.n;
     let mut q0 = vec![0.0; nr];
     sys.dofs.restrict(&x0, &mut q0);
-    let n = x0.len();
-    let eval = |q: &[f64], mat: Option<&mut MatrixValues>| -> (Vec<f64>, f64) {
-        let mut x = vec![V3::zeros(); n];
-        sys.dofs.expand(q, &mut x);
-        let mut f = vec![V3::zeros(); n];
-        let (mut mw, mut ln) = (
-            vec![0.0; m.body.fibres.len()],
-            vec![0.0; m.body.fibres.len()],
-        );
-        sys.evaluate(
-            &m.body,
-            &x,
-            None,
-            &map,
-            None,
-            &mut mw,
-            &mut ln,
-            &mut f,
-            mat.map(|a| {
-                (
-                    a,
-                    MatrixCoefficients {
-                        mass: 0.0,
-                        damping: 0.0,
-                        stiffness: 1.0,
-                        exact_geometric: true,
-                    },
-                )
-            }),
-        );
-        let mut r = vec![0.0; nr];
-        sys.dofs.project_forces(&f, &mut r);
-        (r, sys.energy(&m.body, &x, &map))
+    let eval = |q: &[f64], mat: Option<&mut MatrixValues>| {
+        common::static_force_and_energy(&m, &map, q, mat)
     };
     let mut k = MatrixValues::zeros(&sys.pattern);
     let (f0, _) = eval(&q0, Some(&mut k));

@@ -9,8 +9,9 @@
 //! arctic_a0007. The segments are now `sqrt(|d|^2 + delta^2)` long
 //! (`model::params::fibre_segment_length`).
 
+mod common;
+
 use vtinv::model::assembly::MatrixValues;
-use vtinv::model::forces::MatrixCoefficients;
 use vtinv::model::mesh::tongue_node;
 use vtinv::model::params::{fibre_segment_length, FIBRE_SEGMENT_SMOOTHING};
 use vtinv::model::{static_equilibrium, Model, StaticSettings, StaticSolution, StaticStatus, V3};
@@ -182,39 +183,10 @@ fn assembled_forces_and_tangent_are_exact_at_a_collapsed_segment() {
     let (model, sol) = stalled_map_equilibrium();
     let sys = &model.system;
     let nr = sys.pattern.n;
-    let n = sol.positions.len();
     let mut q0 = vec![0.0; nr];
     sys.dofs.restrict(&sol.positions, &mut q0);
-    let eval = |q: &[f64], mat: Option<&mut MatrixValues>| -> (Vec<f64>, f64) {
-        let mut x = vec![V3::zeros(); n];
-        sys.dofs.expand(q, &mut x);
-        let mut f = vec![V3::zeros(); n];
-        let nf = model.body.fibres.len();
-        let (mut mw, mut ln) = (vec![0.0; nf], vec![0.0; nf]);
-        sys.evaluate(
-            &model.body,
-            &x,
-            None,
-            &STALLED_MAP,
-            None,
-            &mut mw,
-            &mut ln,
-            &mut f,
-            mat.map(|a| {
-                (
-                    a,
-                    MatrixCoefficients {
-                        mass: 0.0,
-                        damping: 0.0,
-                        stiffness: 1.0,
-                        exact_geometric: true,
-                    },
-                )
-            }),
-        );
-        let mut r = vec![0.0; nr];
-        sys.dofs.project_forces(&f, &mut r);
-        (r, sys.energy(&model.body, &x, &STALLED_MAP))
+    let eval = |q: &[f64], mat: Option<&mut MatrixValues>| {
+        common::static_force_and_energy(&model, &STALLED_MAP, q, mat)
     };
     let mut k = MatrixValues::zeros(&sys.pattern);
     let (f0, _) = eval(&q0, Some(&mut k));

@@ -59,3 +59,48 @@ pub fn wav_fmt_chunk(tag: u16, channels: u16, rate: u32, bits: u16, extensible: 
     }
     fmt
 }
+
+/// The reduced static force (projected onto the reduced coordinates `q`, no velocities, no
+/// Maxwell branches) and the potential energy of `model` under `map`; with `matrix`, the
+/// exact static tangent (stiffness only) is assembled into it too. For finite-difference
+/// checks of forces against the energy and of the tangent against the forces.
+pub fn static_force_and_energy(
+    model: &vtinv::model::Model,
+    map: &[f64],
+    q: &[f64],
+    matrix: Option<&mut vtinv::model::assembly::MatrixValues>,
+) -> (Vec<f64>, f64) {
+    use vtinv::model::forces::MatrixCoefficients;
+    use vtinv::model::V3;
+    let sys = &model.system;
+    let n = model.body.rest.len();
+    let mut x = vec![V3::zeros(); n];
+    sys.dofs.expand(q, &mut x);
+    let mut f = vec![V3::zeros(); n];
+    let nf = model.body.fibres.len();
+    let (mut mw, mut ln) = (vec![0.0; nf], vec![0.0; nf]);
+    sys.evaluate(
+        &model.body,
+        &x,
+        None,
+        map,
+        None,
+        &mut mw,
+        &mut ln,
+        &mut f,
+        matrix.map(|a| {
+            (
+                a,
+                MatrixCoefficients {
+                    mass: 0.0,
+                    damping: 0.0,
+                    stiffness: 1.0,
+                    exact_geometric: true,
+                },
+            )
+        }),
+    );
+    let mut r = vec![0.0; sys.pattern.n];
+    sys.dofs.project_forces(&f, &mut r);
+    (r, sys.energy(&model.body, &x, map))
+}
