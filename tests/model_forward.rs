@@ -316,13 +316,7 @@ fn forces_are_minus_the_energy_gradient_and_the_tangent_is_their_derivative() {
     let nr = sys.pattern.n;
     let mut q0 = vec![0.0; nr];
     sys.dofs.restrict(&x0, &mut q0);
-    let eval = |q: &[f64], mat: Option<&mut MatrixValues>| {
-        common::static_force_and_energy(&m, &map, q, mat)
-    };
-    let mut k = MatrixValues::zeros(&sys.pattern);
-    let (f0, _) = eval(&q0, Some(&mut k));
-    let pinned =
-        |i: usize| i % 3 == 2 && sys.dofs.target[sys.dofs.representative[i / 3]].z_sign == 0.0;
+    let pinned = |i: usize| common::is_pinned(&m, i);
     let d: Vec<f64> = (0..nr)
         .map(|i| {
             if pinned(i) {
@@ -332,27 +326,11 @@ fn forces_are_minus_the_energy_gradient_and_the_tangent_is_their_derivative() {
             }
         })
         .collect();
-    let h = 1e-6;
-    let step = |s: f64| -> Vec<f64> { q0.iter().zip(&d).map(|(a, b)| a + s * b).collect() };
-    let (fp, ep) = eval(&step(h), None);
-    let (fm, em) = eval(&step(-h), None);
-    // Energy: dE/ds = -f . d.
-    let de = (ep - em) / (2.0 * h);
-    let fd: f64 = -f0.iter().zip(&d).map(|(a, b)| a * b).sum::<f64>();
+    let (de, fd, rel) = common::static_fd_check(&m, &map, &q0, &d, 1e-6);
     assert!(
         (de - fd).abs() <= FORCE_REL_TOL * fd.abs() + 1e-3,
         "energy slope {de} vs -f.d {fd}"
     );
-    // Tangent: K d = -(f(q + h d) - f(q - h d)) / 2h.
-    let mut kd = vec![0.0; nr];
-    k.mul_vec(&sys.pattern, &d, &mut kd);
-    let (mut num, mut den) = (0.0, 0.0);
-    for i in (0..nr).filter(|&i| !pinned(i)) {
-        let fdi = -(fp[i] - fm[i]) / (2.0 * h);
-        num += (fdi - kd[i]).powi(2);
-        den += fdi * fdi;
-    }
-    let rel = (num / den).sqrt();
     println!("tangent relative error {rel:.2e}");
     assert!(
         rel < TANGENT_REL_TOL,

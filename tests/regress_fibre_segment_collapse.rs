@@ -11,7 +11,6 @@
 
 mod common;
 
-use vtinv::model::assembly::MatrixValues;
 use vtinv::model::mesh::tongue_node;
 use vtinv::model::params::{fibre_segment_length, FIBRE_SEGMENT_SMOOTHING};
 use vtinv::model::{static_equilibrium, Model, StaticSettings, StaticSolution, StaticStatus, V3};
@@ -185,17 +184,10 @@ fn assembled_forces_and_tangent_are_exact_at_a_collapsed_segment() {
     let nr = sys.pattern.n;
     let mut q0 = vec![0.0; nr];
     sys.dofs.restrict(&sol.positions, &mut q0);
-    let eval = |q: &[f64], mat: Option<&mut MatrixValues>| {
-        common::static_force_and_energy(&model, &STALLED_MAP, q, mat)
-    };
-    let mut k = MatrixValues::zeros(&sys.pattern);
-    let (f0, _) = eval(&q0, Some(&mut k));
     let [a, b] = COLLAPSING.map(|(p, r, g)| tongue_node(p, r, g));
-    let pinned =
-        |i: usize| i % 3 == 2 && sys.dofs.target[sys.dofs.representative[i / 3]].z_sign == 0.0;
     let mut d: Vec<f64> = (0..nr)
         .map(|i| {
-            if pinned(i) {
+            if common::is_pinned(&model, i) {
                 0.0
             } else {
                 1e-2 * ((((i * 2654435761) % 1000) as f64 / 500.0) - 1.0)
@@ -207,25 +199,11 @@ fn assembled_forces_and_tangent_are_exact_at_a_collapsed_segment() {
     for c in 0..3 {
         d[ra + c] = towards[c];
     }
-    let h = 1e-6;
-    let step = |s: f64| -> Vec<f64> { q0.iter().zip(&d).map(|(x, y)| x + s * y).collect() };
-    let (fp, ep) = eval(&step(h), None);
-    let (fm, em) = eval(&step(-h), None);
-    let de = (ep - em) / (2.0 * h);
-    let fd: f64 = -f0.iter().zip(&d).map(|(x, y)| x * y).sum::<f64>();
+    let (de, fd, rel) = common::static_fd_check(&model, &STALLED_MAP, &q0, &d, 1e-6);
     assert!(
         (de - fd).abs() <= FORCE_REL_TOL * fd.abs() + 1e-3,
         "energy slope {de} vs -f.d {fd}"
     );
-    let mut kd = vec![0.0; nr];
-    k.mul_vec(&sys.pattern, &d, &mut kd);
-    let (mut num, mut den) = (0.0, 0.0);
-    for i in (0..nr).filter(|&i| !pinned(i)) {
-        let fdi = -(fp[i] - fm[i]) / (2.0 * h);
-        num += (fdi - kd[i]).powi(2);
-        den += fdi * fdi;
-    }
-    let rel = (num / den).sqrt();
     assert!(
         rel < TANGENT_REL_TOL,
         "tangent vs finite differences: {rel}"

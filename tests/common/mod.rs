@@ -104,3 +104,43 @@ pub fn static_force_and_energy(
     sys.dofs.project_forces(&f, &mut r);
     (r, sys.energy(&model.body, &x, map))
 }
+
+/// The reduced coordinate `i` is a midsagittal node's pinned z (carries no force).
+pub fn is_pinned(model: &vtinv::model::Model, i: usize) -> bool {
+    let sys = &model.system;
+    i % 3 == 2 && sys.dofs.target[sys.dofs.representative[i / 3]].z_sign == 0.0
+}
+
+/// Central-difference checks at reduced coordinates `q0` along direction `d`, step `h`:
+/// returns (dE/ds by differences, -f . d from the assembled force, relative error of the
+/// assembled tangent times `d` against the difference of the forces over the unpinned
+/// coordinates).
+pub fn static_fd_check(
+    model: &vtinv::model::Model,
+    map: &[f64],
+    q0: &[f64],
+    d: &[f64],
+    h: f64,
+) -> (f64, f64, f64) {
+    use vtinv::model::assembly::MatrixValues;
+    let sys = &model.system;
+    let nr = sys.pattern.n;
+    let mut k = MatrixValues::zeros(&sys.pattern);
+    let (f0, _) = static_force_and_energy(model, map, q0, Some(&mut k));
+    let step = |s: f64| -> Vec<f64> { q0.iter().zip(d).map(|(a, b)| a + s * b).collect() };
+    let (fp, ep) = static_force_and_energy(model, map, &step(h), None);
+    let (fm, em) = static_force_and_energy(model, map, &step(-h), None);
+    // Energy: dE/ds = -f . d.
+    let de = (ep - em) / (2.0 * h);
+    let fd: f64 = -f0.iter().zip(d).map(|(a, b)| a * b).sum::<f64>();
+    // Tangent: K d = -(f(q + h d) - f(q - h d)) / 2h.
+    let mut kd = vec![0.0; nr];
+    k.mul_vec(&sys.pattern, d, &mut kd);
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in (0..nr).filter(|&i| !is_pinned(model, i)) {
+        let fdi = -(fp[i] - fm[i]) / (2.0 * h);
+        num += (fdi - kd[i]).powi(2);
+        den += fdi * fdi;
+    }
+    (de, fd, (num / den).sqrt())
+}
