@@ -456,3 +456,97 @@ fn random_smooth_tracts_match_the_reference_and_stay_finite() {
             .all(|x| x.is_finite() && *x > 0.0));
     }
 }
+
+/// `formants_near` against the full search on small perturbations of a tract: frequencies
+/// within this (Hz) of each other ...
+const NEAR_FREQ_TOL_HZ: f64 = 0.05;
+/// ... for resonances narrower than this (Hz); wider ones (real-axis sampling, see
+/// `solver_is_reusable_and_consistent`) within a relative tolerance.
+const NEAR_NARROW_HZ: f64 = 150.0;
+const NEAR_WIDE_REL_TOL: f64 = 0.005;
+
+/// Each section's area scaled by a factor in 1 ± `amplitude` (smoothly varying along the
+/// tract, as the inversion's shape perturbations are).
+fn perturbed(af: &AreaFunction, rng: &mut XorShift, amplitude: f64) -> AreaFunction {
+    let n = af.sections().len();
+    let (c1, c2) = (2.0 * rng.next() - 1.0, 2.0 * rng.next() - 1.0);
+    let sections = af
+        .sections()
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let x = i as f64 / n as f64;
+            let w = c1 * (std::f64::consts::PI * x).sin() + c2 * (std::f64::consts::TAU * x).cos();
+            Section::new(s.length_cm, s.area_cm2 * (1.0 + amplitude * 0.5 * w))
+        })
+        .collect();
+    AreaFunction::new(sections).unwrap()
+}
+
+#[test]
+fn formants_near_a_known_tract_match_the_full_search() {
+    let mut solver =
+        FormantSolver::new(TransferSettings::default(), FormantSettings::default()).unwrap();
+    let mut rng = XorShift(0x5eed_f00d);
+    let mut checked = 0;
+    for (file, v, af) in all_vowels() {
+        let base = solver.formants(&af);
+        // The tract itself: the search started at its own formants stays on them.
+        let same = solver
+            .formants_near(&af, &base)
+            .expect("started at its own formants");
+        assert_eq!(same.len(), base.len(), "{file} {v}");
+        for amplitude in [0.01, 0.03, 0.06] {
+            let p = perturbed(&af, &mut rng, amplitude);
+            let full = solver.formants(&p);
+            let Some(near) = solver.formants_near(&p, &base) else {
+                continue;
+            };
+            assert_eq!(near.len(), base.len(), "{file} {v}");
+            if full.len() != base.len() {
+                continue; // the full search met another resonance: not the same question
+            }
+            for k in 0..base.len() {
+                let (a, b, bw) = (
+                    near.frequencies()[k],
+                    full.frequencies()[k],
+                    full.bandwidths()[k],
+                );
+                let tol = if bw < NEAR_NARROW_HZ {
+                    NEAR_FREQ_TOL_HZ
+                } else {
+                    NEAR_WIDE_REL_TOL * b
+                };
+                assert!(
+                    (a - b).abs() <= tol,
+                    "{file} {v} ±{amplitude} F{}: near {a} full {b} (B {bw})",
+                    k + 1
+                );
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked >= 30, "only {checked} perturbed tracts compared");
+}
+
+#[test]
+fn formants_near_a_distant_start_give_up_instead_of_a_wrong_formant() {
+    let mut solver =
+        FormantSolver::new(TransferSettings::default(), FormantSettings::default()).unwrap();
+    let vs = vowels("story2008_area_functions.csv");
+    let (_, i) = vs.iter().find(|(v, _)| v == "/i/").unwrap();
+    let (_, a) = vs
+        .iter()
+        .find(|(v, _)| vowel_class(v) == Some('a'))
+        .unwrap();
+    // Started at /a/'s formants, /i/'s F1 and F2 are hundreds of hertz away: more than half
+    // the way to a neighbouring start, so the search declines (the caller then runs the full
+    // one) instead of following a root to the wrong formant.
+    let start = solver.formants(a);
+    assert!(solver.formants_near(i, &start).is_none());
+    // A closed tract has no formants to follow.
+    let mut closed: Vec<Section> = i.sections().to_vec();
+    closed[5] = Section::new(closed[5].length_cm, 0.0);
+    let closed = AreaFunction::new(closed).unwrap();
+    assert!(solver.formants_near(&closed, &start).is_none());
+}

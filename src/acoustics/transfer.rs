@@ -279,6 +279,15 @@ impl Formants {
     pub fn none() -> Formants {
         Formants::default()
     }
+    /// Formants from frequencies and bandwidths (Hz, lowest first; pairs beyond the shorter
+    /// slice or beyond the storage are left out).
+    pub fn from_slices(frequencies: &[f64], bandwidths: &[f64]) -> Formants {
+        let mut out = Formants::none();
+        for (&f, &b) in frequencies.iter().zip(bandwidths) {
+            out.push(f, b);
+        }
+        out
+    }
     pub fn frequencies(&self) -> &[f64] {
         &self.frequencies[..self.count]
     }
@@ -964,6 +973,106 @@ impl FormantSolver {
             }
         }
         out
+    }
+}
+
+/// Half-width (Hz) of the starting triple of [`FormantSolver::formants_near`].
+const NEAR_START_HZ: f64 = 10.0;
+/// Muller steps of [`FormantSolver::formants_near`]: a fixed number, so that its result is a
+/// smooth function of the area function (finite differences of it are meaningful; the grid
+/// search's is not quite: its starting triple jumps when a peak crosses a grid point).
+const NEAR_STEPS: usize = 4;
+
+impl FormantSolver {
+    /// The formants of `af` by [`NEAR_STEPS`] Muller steps started at the frequencies of
+    /// `near`, the formants of a nearby tract (a small perturbation of it), without the coarse
+    /// grid scan of [`FormantSolver::formants`]: a fraction of its cost. Each root is followed
+    /// from its own start, so a formant is never swapped for a neighbour, and the result is a
+    /// smooth function of `af` (what finite differences need). `None` (use the full search)
+    /// when the tract is closed, a Muller step fails, or a root moves more than half-way
+    /// towards a neighbouring start or out of the formant range: then the perturbation was
+    /// not small. The two searches agree to their convergence, a small fraction of a hertz
+    /// for narrow resonances (`tests/acoustics_transfer.rs`).
+    pub fn formants_near(&mut self, af: &AreaFunction, near: &Formants) -> Option<Formants> {
+        self.load(af);
+        let n = near.len();
+        if self.closed || self.sections.is_empty() || n == 0 {
+            return None;
+        }
+        let min_f = self.formant_settings.min_freq_hz;
+        let max_f = self.formant_settings.max_freq_hz;
+        let start = near.frequencies();
+        // How far each root may move: half-way to its neighbours' starts (or the range ends).
+        let mut reach = [0.0f64; MAX_FORMANTS];
+        for k in 0..n {
+            let below = if k == 0 {
+                start[0] - min_f
+            } else {
+                start[k] - start[k - 1]
+            };
+            let above = if k + 1 == n {
+                max_f - start[k]
+            } else {
+                start[k + 1] - start[k]
+            };
+            reach[k] = 0.5 * below.min(above);
+            if !(reach[k] > NEAR_START_HZ) {
+                return None;
+            }
+        }
+        // 1/H at one frequency per root, LANES at a time.
+        let sample = |solver: &mut FormantSolver, f: &[f64], out: &mut [Complex64]| {
+            for (fc, oc) in f.chunks(LANES).zip(out.chunks_mut(LANES)) {
+                let d = solver.d_at(fc);
+                oc.copy_from_slice(&d[..fc.len()]);
+            }
+        };
+        let mut xs = [[0.0f64; 3]; MAX_FORMANTS];
+        let mut ds = [[Complex64::new(0.0, 0.0); 3]; MAX_FORMANTS];
+        let mut f = [0.0f64; MAX_FORMANTS];
+        let mut d = [Complex64::new(0.0, 0.0); MAX_FORMANTS];
+        for (j, offset) in [-NEAR_START_HZ, NEAR_START_HZ, 0.0].into_iter().enumerate() {
+            for k in 0..n {
+                f[k] = start[k] + offset;
+                xs[k][j] = f[k];
+            }
+            sample(self, &f[..n], &mut d[..n]);
+            for k in 0..n {
+                ds[k][j] = d[k];
+            }
+        }
+        let mut roots = [Complex64::new(0.0, 0.0); MAX_FORMANTS];
+        for step in 0..NEAR_STEPS {
+            for k in 0..n {
+                let z = muller(&xs[k], &ds[k])?;
+                if (z.re - start[k]).abs() > reach[k] {
+                    return None;
+                }
+                roots[k] = z;
+                f[k] = z.re;
+            }
+            if step + 1 == NEAR_STEPS {
+                break;
+            }
+            sample(self, &f[..n], &mut d[..n]);
+            for k in 0..n {
+                // Converged: keep the triple (a repeated abscissa would be degenerate).
+                if (f[k] - xs[k][2]).abs() > 1e-6 {
+                    xs[k] = [xs[k][1], xs[k][2], f[k]];
+                    ds[k] = [ds[k][1], ds[k][2], d[k]];
+                }
+            }
+        }
+        let mut out = Formants::none();
+        for z in &roots[..n] {
+            let (f, b) = (z.re, 2.0 * z.im.abs());
+            // The same acceptance as the full search: in range, and a resonance, not a ripple.
+            if !(f >= min_f && f < max_f && b.is_finite() && b < f) {
+                return None;
+            }
+            out.push(f, b);
+        }
+        Some(out)
     }
 }
 

@@ -39,7 +39,9 @@
 
 use super::sampling::{SamplingSpec, SpeechCentres};
 use super::{fnv1a64, EntryData, EntryLayout, Flags, ForwardModel, N_FORMANTS};
-use crate::acoustics::{area_function_of, FormantSettings, FormantSolver, TransferSettings};
+use crate::acoustics::{
+    area_function_of, FormantSettings, FormantSolver, Formants, TransferSettings,
+};
 use crate::model::lips::lip_points;
 use crate::model::tract::{TractGrid, TractSettings};
 use crate::model::{
@@ -302,13 +304,26 @@ impl ModelForward {
     }
 
     fn formants(&self, af: &crate::acoustics::AreaFunction) -> Option<([f64; 4], [f64; 4])> {
+        self.formants_with(af, None)
+    }
+
+    /// Formants and bandwidths (F1-F4) of `af`: the full search, or with `near` (the F1-F4
+    /// of a nearby tract) [`FormantSolver::formants_near`] (`None` if that fails).
+    fn formants_with(
+        &self,
+        af: &crate::acoustics::AreaFunction,
+        near: Option<&[f64; N_FORMANTS]>,
+    ) -> Option<([f64; 4], [f64; 4])> {
         SOLVER.with(|cell| {
             let mut slot = cell.borrow_mut();
             if slot.is_none() {
                 *slot = FormantSolver::new(self.transfer, self.formant_settings).ok();
             }
             let solver = slot.as_mut()?;
-            let f = solver.formants(af);
+            let f = match near {
+                None => solver.formants(af),
+                Some(near) => solver.formants_near(af, &Formants::from_slices(near, near))?,
+            };
             let (fr, bw) = (f.frequencies(), f.bandwidths());
             if fr.len() < N_FORMANTS {
                 return None;
@@ -457,6 +472,18 @@ impl ModelForward {
         af: &crate::acoustics::AreaFunction,
     ) -> Option<([f64; N_FORMANTS], [f64; N_FORMANTS])> {
         self.formants(af)
+    }
+
+    /// [`ModelForward::formants_of`] of a small perturbation of a tract whose F1-F4 are
+    /// `near`, by Muller steps from those ([`FormantSolver::formants_near`]: no grid scan,
+    /// each formant followed from its own start). `None` when that search fails; the full
+    /// search is then the one to use.
+    pub fn formants_near_of(
+        &self,
+        af: &crate::acoustics::AreaFunction,
+        near: &[f64; N_FORMANTS],
+    ) -> Option<([f64; N_FORMANTS], [f64; N_FORMANTS])> {
+        self.formants_with(af, Some(near))
     }
 
     /// [`ForwardModel::evaluate`] with the static solve started from `initial` (a nearby

@@ -239,15 +239,57 @@ fn jump_points(problem: &Problem<'_>, e: usize) -> JumpPoints {
     (out, n)
 }
 
-/// Price of the jump between two entries' gathered points: `scale` x the mean squared
-/// displacement (mm²) of the jump points.
-#[inline]
-fn jump_cost_of(a: &JumpPoints, b: &JumpPoints, scale: f64, n_points: f64) -> f64 {
-    let mut s = 0.0;
-    for (pa, pb) in a.0[..a.1].iter().zip(&b.0[..b.1]) {
-        s += ((pa[0] - pb[0]) as f64).powi(2) + ((pa[1] - pb[1]) as f64).powi(2);
+/// The jump points of a frame's candidates, point-major (`x[k * n + i]`: point k of candidate
+/// i), so that the sums of [`CandidatePoints::squared_jumps`] run across candidates in SIMD lanes.
+struct CandidatePoints {
+    x: Vec<f32>,
+    y: Vec<f32>,
+    n: usize,
+    points: usize,
+}
+
+impl CandidatePoints {
+    fn new(problem: &Problem<'_>, entries: &[usize]) -> Self {
+        let n = entries.len();
+        let points = problem.jump_points.len().min(MAX_JUMP_POINTS);
+        let (mut x, mut y) = (vec![0.0; points * n], vec![0.0; points * n]);
+        for (i, &e) in entries.iter().enumerate() {
+            let (p, _) = jump_points(problem, e);
+            for k in 0..points {
+                x[k * n + i] = p[k][0];
+                y[k * n + i] = p[k][1];
+            }
+        }
+        CandidatePoints { x, y, n, points }
     }
-    scale * s / n_points
+
+    /// `out[i]` = the summed squared displacement (mm²) of the jump points from candidate i
+    /// to `b`. Per candidate the sum runs over the points in order, as a scalar loop would:
+    /// the same value to the bit, whatever the vector width.
+    fn squared_jumps(&self, b: &JumpPoints, out: &mut [f64]) {
+        let n = self.n;
+        let out = &mut out[..n];
+        for k in 0..self.points {
+            let (bx, by) = (b.0[k][0], b.0[k][1]);
+            let xs = &self.x[k * n..(k + 1) * n];
+            let ys = &self.y[k * n..(k + 1) * n];
+            // The first point sets the sum (0 + d is d: the same value as accumulating).
+            if k == 0 {
+                for i in 0..n {
+                    let (dx, dy) = ((xs[i] - bx) as f64, (ys[i] - by) as f64);
+                    out[i] = dx * dx + dy * dy;
+                }
+            } else {
+                for i in 0..n {
+                    let (dx, dy) = ((xs[i] - bx) as f64, (ys[i] - by) as f64);
+                    out[i] += dx * dx + dy * dy;
+                }
+            }
+        }
+        if self.points == 0 {
+            out.iter_mut().for_each(|s| *s = 0.0);
+        }
+    }
 }
 
 /// The minimum-cost path (Viterbi) over the candidates of the usable frames: one codebook
@@ -295,30 +337,30 @@ pub fn best_path(
         let cc_costs = path_costs(cc);
         // The jump points of the previous frame's candidates, gathered once (the inner loop
         // runs over every pair).
-        let prev_points: Vec<JumpPoints> = pc
-            .entries
-            .iter()
-            .map(|&e| jump_points(problem, e))
-            .collect();
+        let prev_points = CandidatePoints::new(problem, &pc.entries);
         let n_points = problem.jump_points.len().max(1) as f64;
         let (new_cost, arg): (Vec<f64>, Vec<usize>) = cc
             .entries
             .par_iter()
             .zip(&cc_costs)
-            .map(|(&e, &c)| {
-                let pb = jump_points(problem, e);
-                let mut best = f64::INFINITY;
-                let mut arg = 0;
-                for (i, pa) in prev_points.iter().enumerate() {
-                    let v = cost[i] + jump_cost_of(pa, &pb, scale, n_points);
-                    // Strict '<': ties go to the earlier (nearer) candidate.
-                    if v < best {
-                        best = v;
-                        arg = i;
+            .map_init(
+                || vec![0.0; pc.entries.len()],
+                |jumps, (&e, &c)| {
+                    prev_points.squared_jumps(&jump_points(problem, e), jumps);
+                    let mut best = f64::INFINITY;
+                    let mut arg = 0;
+                    for (i, &s) in jumps.iter().enumerate() {
+                        // The price: `scale` x the mean squared displacement of the jump points.
+                        let v = cost[i] + scale * s / n_points;
+                        // Strict '<': ties go to the earlier (nearer) candidate.
+                        if v < best {
+                            best = v;
+                            arg = i;
+                        }
                     }
-                }
-                (best + c, arg)
-            })
+                    (best + c, arg)
+                },
+            )
             .unzip();
         cost = new_cost;
         back.push(arg);

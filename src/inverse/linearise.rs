@@ -6,12 +6,17 @@
 //! muscle give the shape's sensitivity `dq/da_j` (implicit differentiation; no re-solve of
 //! the equilibrium). The formants' sensitivity then follows by central differences of the
 //! cheap area-function → formant map along `dq/da_j` (the OO activation also drives the lip
-//! tube directly, and that enters the same difference).
+//! tube directly, and that enters the same difference). The formants of both sides are
+//! followed from the equilibrium's by a few Muller steps
+//! ([`crate::acoustics::FormantSolver::formants_near`]) instead of the full grid search: on
+//! arctic_a0007 that is 28 % of the linearisation's instructions saved (callgrind), and the
+//! difference is of a smooth map (the grid search's starting triple jumps when a peak crosses
+//! a grid point).
 //!
 //! [`formant_jacobian_by_resolve`] is the slow reference: central differences of the whole
 //! static solve. Tests compare the two.
 
-use crate::acoustics::area_function_of;
+use crate::acoustics::{area_function_of, AreaFunction};
 use crate::codebook::{ModelForward, N_FORMANTS};
 use crate::model::assembly::{MatrixValues, SpdSolver};
 use crate::model::forces::{MatrixCoefficients, Tangent};
@@ -63,20 +68,42 @@ pub struct Linearisation {
     pub d_positions: Vec<Vec<V3>>,
 }
 
-fn formants_at(
-    forward: &ModelForward,
-    x: &[V3],
-    map: &[f64],
-) -> Result<[f64; N_FORMANTS], InverseError> {
+fn area_at(forward: &ModelForward, x: &[V3], map: &[f64]) -> Result<AreaFunction, InverseError> {
     let shape = forward.grid().area_function(&forward.model, x, map)?;
     if shape.closure {
         return Err(InverseError::Linearisation("the tract is closed".into()));
     }
-    let af = area_function_of(&shape)?;
+    Ok(area_function_of(&shape)?)
+}
+
+fn formants_of(
+    forward: &ModelForward,
+    af: &AreaFunction,
+) -> Result<[f64; N_FORMANTS], InverseError> {
     forward
-        .formants_of(&af)
+        .formants_of(af)
         .map(|(f, _)| f)
         .ok_or_else(|| InverseError::Linearisation("fewer than four formants".into()))
+}
+
+/// The formants of the two sides of a central difference around a tract with formants
+/// `base`: both followed from `base` ([`ModelForward::formants_near_of`], a fraction of the
+/// full search's cost and a smooth function of the shape), or, if that fails on either side,
+/// both by the full search. Never one of each: the two searches differ by up to a fraction of
+/// a hertz (wide resonances), which must not enter a difference.
+fn formants_pair(
+    forward: &ModelForward,
+    sides: [&AreaFunction; 2],
+    base: &[f64; N_FORMANTS],
+) -> Result<[[f64; N_FORMANTS]; 2], InverseError> {
+    let near = |af: &AreaFunction| forward.formants_near_of(af, base).map(|(f, _)| f);
+    if let (Some(plus), Some(minus)) = (near(sides[0]), near(sides[1])) {
+        return Ok([plus, minus]);
+    }
+    Ok([
+        formants_of(forward, sides[0])?,
+        formants_of(forward, sides[1])?,
+    ])
 }
 
 impl Linearisation {
@@ -152,7 +179,8 @@ impl Linearisation {
                 InverseError::Linearisation("the static tangent is not definite".into())
             })?;
         }
-        let formants = formants_at(forward, x, map)?;
+        let base_af = area_at(forward, x, map)?;
+        let formants = formants_of(forward, &base_af)?;
         let mut d_formants = Vec::with_capacity(muscles.len());
         let mut d_positions = Vec::with_capacity(muscles.len());
         let mut perturbed = map.to_vec();
@@ -175,19 +203,27 @@ impl Linearisation {
                 x_minus[i] = p + dx[i] * (lo - map[j]);
             }
             // At a bound the clamped side is the equilibrium itself (same shape, same
-            // activations): its formants are already known.
-            let f_plus = if hi == map[j] {
-                formants
+            // activations).
+            let af_plus = if hi == map[j] {
+                None
             } else {
                 perturbed[j] = hi;
-                formants_at(forward, &x_plus, &perturbed)?
+                Some(area_at(forward, &x_plus, &perturbed)?)
             };
-            let f_minus = if lo == map[j] {
-                formants
+            let af_minus = if lo == map[j] {
+                None
             } else {
                 perturbed[j] = lo;
-                formants_at(forward, &x_minus, &perturbed)?
+                Some(area_at(forward, &x_minus, &perturbed)?)
             };
+            let [f_plus, f_minus] = formants_pair(
+                forward,
+                [
+                    af_plus.as_ref().unwrap_or(&base_af),
+                    af_minus.as_ref().unwrap_or(&base_af),
+                ],
+                &formants,
+            )?;
             let mut row = [0.0; N_FORMANTS];
             for k in 0..N_FORMANTS {
                 row[k] = (f_plus[k] - f_minus[k]) / (hi - lo);
