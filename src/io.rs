@@ -51,6 +51,44 @@ fn temp_path_for(path: &Path) -> PathBuf {
     }
 }
 
+/// An output written to its temporary file but not yet in place: [`StagedFile::commit`]
+/// renames it over its path; dropping it uncommitted removes the temporary file and leaves the
+/// path untouched (a file that existed before keeps its contents). A device or FIFO target is
+/// written in place when staged (it cannot be renamed over), so committing it does nothing.
+#[derive(Debug)]
+pub struct StagedFile {
+    /// The temporary file; `None` once committed, or for a target written in place.
+    tmp: Option<PathBuf>,
+    /// The file the output replaces (a symlink resolved to its target).
+    path: PathBuf,
+}
+
+impl StagedFile {
+    /// The file this output goes to.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Rename the temporary file into place.
+    pub fn commit(mut self) -> Result<(), IoError> {
+        match self.tmp.take() {
+            Some(tmp) => fs::rename(&tmp, &self.path).map_err(|e| {
+                let _ = fs::remove_file(&tmp);
+                IoError::write(&self.path, e)
+            }),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for StagedFile {
+    fn drop(&mut self) {
+        if let Some(tmp) = self.tmp.take() {
+            let _ = fs::remove_file(tmp);
+        }
+    }
+}
+
 /// Write a file atomically: `fill` writes into a buffered temporary file, which is flushed,
 /// synced and renamed to `path` only if `fill` succeeds. On any error the temporary file is
 /// removed and `path` is left untouched.
@@ -58,6 +96,17 @@ fn temp_path_for(path: &Path) -> PathBuf {
 /// `fill` may return any error type convertible from [`IoError`]; I/O errors inside `fill`
 /// should be mapped with [`IoError::write`].
 pub fn write_atomic<E, F>(path: &Path, fill: F) -> Result<(), E>
+where
+    E: From<IoError>,
+    F: FnOnce(&mut BufWriter<File>) -> Result<(), E>,
+{
+    write_staged(path, fill)?.commit().map_err(E::from)
+}
+
+/// Write a file as [`write_atomic`] does but stop before the rename: the complete, synced
+/// temporary file is returned as a [`StagedFile`] to commit once every output of a command is
+/// ready. On any error nothing is left behind and `path` is untouched.
+pub fn write_staged<E, F>(path: &Path, fill: F) -> Result<StagedFile, E>
 where
     E: From<IoError>,
     F: FnOnce(&mut BufWriter<File>) -> Result<(), E>,
@@ -90,31 +139,31 @@ where
                 .map_err(|e| IoError::write(path, e))?;
             let mut writer = BufWriter::new(file);
             fill(&mut writer)?;
-            return writer.flush().map_err(|e| E::from(IoError::write(path, e)));
+            writer
+                .flush()
+                .map_err(|e| E::from(IoError::write(path, e)))?;
+            return Ok(StagedFile {
+                tmp: None,
+                path: path.to_path_buf(),
+            });
         }
     }
     let tmp = temp_path_for(path);
     let file = File::create(&tmp).map_err(|e| IoError::write(path, e))?;
+    // From here on, dropping `staged` (any early return) removes the temporary file.
+    let staged = StagedFile {
+        tmp: Some(tmp),
+        path: path.to_path_buf(),
+    };
     let mut writer = BufWriter::new(file);
-    let result = fill(&mut writer).and_then(|()| {
-        writer.flush().map_err(|e| IoError::write(path, e))?;
-        writer
-            .get_ref()
-            .sync_all()
-            .map_err(|e| IoError::write(path, e))?;
-        Ok(())
-    });
+    fill(&mut writer)?;
+    writer.flush().map_err(|e| IoError::write(path, e))?;
+    writer
+        .get_ref()
+        .sync_all()
+        .map_err(|e| IoError::write(path, e))?;
     drop(writer);
-    match result {
-        Ok(()) => fs::rename(&tmp, path).map_err(|e| {
-            let _ = fs::remove_file(&tmp);
-            E::from(IoError::write(path, e))
-        }),
-        Err(e) => {
-            let _ = fs::remove_file(&tmp);
-            Err(e)
-        }
-    }
+    Ok(staged)
 }
 
 /// Check, before any work, that `path` can be an output file: not a directory, in an existing
@@ -147,7 +196,12 @@ pub fn check_output_path(path: &Path) -> Result<(), IoError> {
 
 /// Write a whole byte buffer atomically.
 pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
-    write_atomic(path, |w| {
+    write_bytes_staged(path, bytes)?.commit()
+}
+
+/// Stage a whole byte buffer (see [`write_staged`]).
+pub fn write_bytes_staged(path: &Path, bytes: &[u8]) -> Result<StagedFile, IoError> {
+    write_staged(path, |w| {
         w.write_all(bytes).map_err(|e| IoError::write(path, e))
     })
 }
@@ -200,6 +254,34 @@ mod tests {
         );
         write_bytes_atomic(&target, b"whole").unwrap();
         assert_eq!(fs::read(&target).unwrap(), b"whole");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn an_uncommitted_staged_file_leaves_the_old_file() {
+        let dir = std::env::temp_dir().join(format!("vtinv-io-staged-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let target = dir.join("out.txt");
+        fs::write(&target, b"old").unwrap();
+        let staged = write_staged::<IoError, _>(&target, |w| {
+            w.write_all(b"new").map_err(|e| IoError::write(&target, e))
+        })
+        .unwrap();
+        assert_eq!(fs::read(&target).unwrap(), b"old", "replaced before commit");
+        drop(staged);
+        assert_eq!(fs::read(&target).unwrap(), b"old");
+        assert_eq!(
+            fs::read_dir(&dir).unwrap().count(),
+            1,
+            "temporary file left"
+        );
+        write_staged::<IoError, _>(&target, |w| {
+            w.write_all(b"new").map_err(|e| IoError::write(&target, e))
+        })
+        .unwrap()
+        .commit()
+        .unwrap();
+        assert_eq!(fs::read(&target).unwrap(), b"new");
         fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -181,6 +181,11 @@ fn duplicated_shard_is_refused() {
     let b = small(&dir, "t1.vcb", Some((1, 4)), &m);
     let c = small(&dir, "h1.vcb", Some((1, 2)), &m);
     let e = merge(&[a, b, c], &dir.join("m.vcb")).unwrap_err();
-    assert!(matches!(e, CodebookError::DuplicateShards { .. }), "{e}");
-    assert!(e.to_string().contains("overlaps"), "{e}");
+    assert!(matches!(e, CodebookError::OverlappingShards { .. }), "{e}");
+    // The message names the overlapping shard (not an empty list of duplicates).
+    assert!(
+        e.to_string().contains("overlapping shards") && e.to_string().contains("t1.vcb"),
+        "{e}"
+    );
+    assert!(!e.to_string().contains("[]"), "{e}");
 }

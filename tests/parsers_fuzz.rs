@@ -1101,8 +1101,9 @@ fn regress_failed_command_leaves_no_earlier_output() {
     let out = d.join("r.json");
     let _ = std::fs::remove_file(&out);
     for (flag, name, needle) in [
-        ("--txy", "r.txy", "no analysis frames"),
-        ("--wav", "r.wav", "nothing to resynthesise"),
+        // Refused before any work since a recording without samples is an error.
+        ("--txy", "r.txy", "no samples"),
+        ("--wav", "r.wav", "no samples"),
     ] {
         let o = vtinv(&[
             "invert".as_ref(),

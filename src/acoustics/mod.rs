@@ -46,7 +46,7 @@ pub use plot::{
 };
 pub use reference::lossless_resonances;
 pub use synth::{
-    normalize_peak, synthesize, write_wav, F0Contour, GlottalSource, SynthesisSettings,
+    encode_wav, normalize_peak, synthesize, write_wav, F0Contour, GlottalSource, SynthesisSettings,
     TubeSimulator,
 };
 pub use transfer::{

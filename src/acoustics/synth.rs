@@ -1061,6 +1061,18 @@ pub fn normalize_peak(samples: &mut [f32], peak: f32) {
 
 /// Write mono 16-bit PCM WAV atomically (samples clamped to [-1, 1]).
 pub fn write_wav(path: &Path, samples: &[f32], sample_rate_hz: u32) -> Result<(), crate::Error> {
+    let bytes = encode_wav(path, samples, sample_rate_hz)?;
+    crate::io::write_bytes_atomic(path, &bytes)?;
+    Ok(())
+}
+
+/// The bytes of the mono 16-bit PCM WAV [`write_wav`] writes (`path` names the file in error
+/// messages only).
+pub fn encode_wav(
+    path: &Path,
+    samples: &[f32],
+    sample_rate_hz: u32,
+) -> Result<Vec<u8>, crate::Error> {
     if sample_rate_hz == 0 {
         return Err(AcousticsError::Wav {
             path: path.to_path_buf(),
@@ -1093,8 +1105,7 @@ pub fn write_wav(path: &Path, samples: &[f32], sample_rate_hz: u32) -> Result<()
         }
         writer.finalize().map_err(wav_err)?;
     }
-    crate::io::write_bytes_atomic(path, &cursor.into_inner())?;
-    Ok(())
+    Ok(cursor.into_inner())
 }
 
 #[cfg(test)]

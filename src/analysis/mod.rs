@@ -94,6 +94,18 @@ pub enum AnalysisError {
     },
     #[error("{path}: cannot decode samples: {detail}")]
     Decode { path: PathBuf, detail: String },
+    #[error("{0} has no samples (its data chunk is empty): nothing to analyse")]
+    NoSamples(PathBuf),
+    #[error(
+        "{path} is {duration_ms:.1} ms long, shorter than one analysis frame: needs at least \
+         {needed_ms:.0} ms (twice the {window_ms:.0} ms formant window)"
+    )]
+    TooShort {
+        path: PathBuf,
+        duration_ms: f64,
+        needed_ms: f64,
+        window_ms: f64,
+    },
     #[error("invalid analysis settings: {0}")]
     InvalidSettings(String),
     #[error("resampling failed: {0}")]
@@ -270,6 +282,30 @@ impl AnalysisSettings {
         Ok(())
     }
 
+    /// The shortest recording (s) that gives an analysis frame: the physical formant window,
+    /// twice the window length (see the frame layout of the engine).
+    pub fn min_duration_s(&self) -> f64 {
+        2.0 * self.formant.window_length_s
+    }
+
+    /// Check that the recording of `info` (read from `path`) gives at least one analysis
+    /// frame: an empty or shorter recording is an error, not a result with no frames.
+    pub fn check_duration(&self, path: &Path, info: &AudioInfo) -> Result<(), AnalysisError> {
+        if info.frames == 0 {
+            return Err(AnalysisError::NoSamples(path.to_path_buf()));
+        }
+        // The same rounding guard as the frame layout: an exact fit has its frame.
+        if info.duration_s() + 1e-9 < self.min_duration_s() {
+            return Err(AnalysisError::TooShort {
+                path: path.to_path_buf(),
+                duration_ms: 1000.0 * info.duration_s(),
+                needed_ms: 1000.0 * self.min_duration_s(),
+                window_ms: 1000.0 * self.formant.window_length_s,
+            });
+        }
+        Ok(())
+    }
+
     /// The analysis rate for a recording at `input_rate_hz`: `round(2 * max_formant)`, which
     /// must not exceed the input rate (no formant above the recording's Nyquist frequency).
     pub fn analysis_rate_hz(&self, input_rate_hz: u32) -> Result<u32, AnalysisError> {
@@ -277,8 +313,11 @@ impl AnalysisSettings {
         let nyquist = input_rate_hz as f64 / 2.0;
         if self.formant.max_formant_hz > nyquist {
             return Err(AnalysisError::InvalidSettings(format!(
-                "max formant {} Hz is above the recording's Nyquist frequency {nyquist} Hz",
-                compact_number(self.formant.max_formant_hz)
+                "max formant {} Hz is above the recording's Nyquist frequency {nyquist} Hz: \
+                 lower it to at most about {:.0} Hz (0.9 x Nyquist; `--max-formant {:.0}`)",
+                compact_number(self.formant.max_formant_hz),
+                0.9 * nyquist,
+                0.9 * nyquist
             )));
         }
         Ok(((2.0 * self.formant.max_formant_hz).round() as u32).min(input_rate_hz))

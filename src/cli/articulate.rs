@@ -51,7 +51,16 @@ pub fn run(args: ArticulateArgs) -> Result<(), Error> {
             args.frame_ms
         )));
     }
-    super::check_outputs(&[args.out.as_deref(), args.svg.as_deref()])?;
+    super::check_files(
+        &[
+            ("SEQUENCE", Some(&args.sequence)),
+            ("--speaker", args.speaker.as_deref()),
+        ],
+        &[
+            ("--out", args.out.as_deref()),
+            ("--svg", args.svg.as_deref()),
+        ],
+    )?;
     let speaker = super::load_speaker(args.speaker.as_ref())?;
     let text = vtinv::io::read_text(&args.sequence)?;
     let sequence = TargetSequence::from_toml(&text, &speaker)?;
@@ -63,11 +72,10 @@ pub fn run(args: ArticulateArgs) -> Result<(), Error> {
     let names = model.muscle_names();
     let mut outputs = super::Outputs::default();
     if let Some(path) = &args.svg {
-        vtinv::io::write_bytes_atomic(
+        outputs.stage_bytes(
             path,
             picture(&model, &workspace, &frames, &names).as_bytes(),
         )?;
-        outputs.wrote(path);
     }
     if let Some(path) = &args.out {
         let out: Vec<Frame> = frames
@@ -96,10 +104,11 @@ pub fn run(args: ArticulateArgs) -> Result<(), Error> {
             sequence: &sequence,
             frames: out,
         };
-        super::write_json(path, &run)?;
+        outputs.stage_json(path, &run)?;
     }
-    outputs.commit();
-    println!(
+    let mut text = String::new();
+    outln!(
+        text,
         "articulated {} targets over {:.3} s ({} frames)",
         sequence.targets.len(),
         sequence.end_s(),
@@ -109,7 +118,8 @@ pub fn run(args: ArticulateArgs) -> Result<(), Error> {
         for (c, t) in workspace.points.iter().zip(&last.targets) {
             if let Some(t) = t {
                 let p = c.position(&model, &last.positions);
-                println!(
+                outln!(
+                    text,
                     "  {:<14} ends {:.2} mm from its last target",
                     c.name(),
                     10.0 * ((p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2)).sqrt()
@@ -117,7 +127,8 @@ pub fn run(args: ArticulateArgs) -> Result<(), Error> {
             }
         }
     }
-    Ok(())
+    super::print_stdout(&text)?;
+    outputs.commit()
 }
 
 fn picture(

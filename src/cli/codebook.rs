@@ -38,7 +38,8 @@ pub enum CodebookCommand {
         /// Speaker JSON (default: the embedded male speaker).
         #[arg(long)]
         speaker: Option<PathBuf>,
-        /// Rayon worker threads (default: all cores).
+        /// Rayon worker threads (default: all cores; at most the larger of 256 and 4 x the
+        /// cores).
         #[arg(long)]
         threads: Option<usize>,
         /// Output codebook file.
@@ -87,7 +88,11 @@ pub fn run(args: CodebookArgs) -> Result<(), vtinv::Error> {
             out,
         } => build(entries, seed, shard, resume, speaker, threads, out),
         CodebookCommand::Merge { parts, out } => {
-            super::check_outputs(&[Some(&out)])?;
+            let inputs: Vec<(&str, Option<&Path>)> = parts
+                .iter()
+                .map(|p| ("(a shard)", Some(p.as_path())))
+                .collect();
+            super::check_files(&inputs, &[("--out", Some(&out))])?;
             let r = codebook::merge(&parts, &out)?;
             eprintln!(
                 "merged {} part(s) into {} ({} entries)",
@@ -121,13 +126,12 @@ fn build(
             "--entries must be at least 1".into(),
         ));
     }
-    if threads == Some(0) {
-        return Err(vtinv::Error::InvalidArgument(
-            "--threads must be at least 1".into(),
-        ));
-    }
+    let pool = super::thread_pool(threads)?;
     // A bad --out would otherwise be found only when the finished build is renamed into place.
-    super::check_outputs(&[Some(&out)])?;
+    super::check_files(
+        &[("--speaker", speaker.as_deref())],
+        &[("--out", Some(&out))],
+    )?;
     let speaker = super::load_speaker(speaker.as_ref())?;
     let fwd = ModelForward::new(&speaker)?;
     let spec = default_sampling(&fwd.layout(), &speaker)?;
@@ -136,14 +140,7 @@ fn build(
     opts.resume = resume;
     opts.progress = true;
     let run = || codebook::build(&fwd, &spec, &opts, &out);
-    let report = match threads {
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| codebook::CodebookError::ThreadPool(e.to_string()))?
-            .install(run)?,
-        None => run()?,
-    };
+    let report = super::run_in(&pool, run)?;
     eprintln!(
         "{}: entries {}..{} ({} valid), {} computed in {:.1} s ({:.1} entries/s), {} chunk(s) reused",
         out.display(),
@@ -205,6 +202,13 @@ fn load_targets(explicit: Option<&Path>) -> Result<Option<Vec<Target>>, vtinv::E
             return Err(bad());
         }
         out.push((format!("{}/{}", cols[0], cols[1]), f1, f2));
+    }
+    if out.is_empty() {
+        // Coverage over no vowels would print as an empty table, which looks like a result.
+        return Err(vtinv::Error::InvalidArgument(format!(
+            "{}: no vowel rows (expected source,vowel,f1_hz,f2_hz[,...] after the header)",
+            path.display()
+        )));
     }
     Ok(Some(out))
 }
@@ -319,7 +323,10 @@ fn info(file: &Path, json: bool, targets: Option<&Path>) -> Result<(), vtinv::Er
 }
 
 fn plot(file: &Path, out: &Path, targets: Option<&Path>) -> Result<(), vtinv::Error> {
-    super::check_outputs(&[Some(out)])?;
+    super::check_files(
+        &[("FILE", Some(file)), ("--targets", targets)],
+        &[("--svg", Some(out))],
+    )?;
     let cb = codebook::read(file)?;
     let targets = load_targets(targets)?;
     let (f1_lo, f1_hi, f2_lo, f2_hi) = (150.0, 1100.0, 500.0, 3000.0);

@@ -14,7 +14,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use vtinv::analysis::{self, AnalysisSettings, ChannelSelect};
-use vtinv::codebook::{self, Codebook, ModelForward};
+use vtinv::codebook::{Codebook, ModelForward};
 use vtinv::eval::{
     evaluate, folder_tasks, format_csv, matching_wav, model_palate, read_pal, read_pha, read_txy,
     Estimate, EvalSettings, Evaluation, PalateInputs, Pellet, Point, TaskFiles, Txy,
@@ -60,7 +60,8 @@ pub struct EvalArgs {
     /// Speaker anatomy (JSON); the codebook must have been built for it.
     #[arg(long)]
     pub speaker: Option<PathBuf>,
-    /// Worker threads (default: all cores). The result does not depend on it.
+    /// Worker threads (default: all cores; at most the larger of 256 and 4 x the cores). The
+    /// result does not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
     /// Maximum formant of the analysis (Hz), or `auto` (chosen per recording, as `invert`).
@@ -110,19 +111,11 @@ impl Anatomy {
 
 pub fn run(args: EvalArgs) -> Result<(), Error> {
     let start = Instant::now();
-    if args.threads == Some(0) {
-        return Err(Error::InvalidArgument(
-            "--threads must be at least 1".into(),
-        ));
-    }
+    let pool = super::thread_pool(args.threads)?;
     super::parse_max_formant(&args.max_formant)?;
     analysis_settings(&args).validate()?;
-    super::check_outputs(&[
-        args.out.as_deref(),
-        args.out_csv.as_deref(),
-        args.svg.as_deref(),
-    ])?;
-    let work = || -> Result<(), Error> {
+    check_files(&args, &[])?;
+    let work = || -> Result<(super::Outputs, String), Error> {
         match (&args.txy, &args.dir) {
             (Some(txy), None) => run_one(&args, txy),
             (None, Some(dir)) => run_dir(&args, dir),
@@ -131,18 +124,40 @@ pub fn run(args: EvalArgs) -> Result<(), Error> {
             )),
         }
     };
-    match args.threads {
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| codebook::CodebookError::ThreadPool(e.to_string()))?
-            .install(work)?,
-        None => work()?,
-    }
+    let (outputs, mut text) = super::run_in(&pool, work)?;
     if !args.quiet {
-        println!("  time taken: {:.2} s", start.elapsed().as_secs_f64());
+        outln!(text, "  time taken: {:.2} s", start.elapsed().as_secs_f64());
     }
-    Ok(())
+    super::print_stdout(&text)?;
+    outputs.commit()
+}
+
+/// [`super::check_files`] for the options of `eval`, and `extra` inputs (a folder's files).
+fn check_files(args: &EvalArgs, extra: &[(&str, Option<&Path>)]) -> Result<(), Error> {
+    // The default audio of one task is read too.
+    let default_wav = match (&args.estimate, &args.wav) {
+        (None, None) => args.txy.as_deref().and_then(matching_wav),
+        _ => None,
+    };
+    let mut inputs: Vec<(&str, Option<&Path>)> = vec![
+        ("--txy", args.txy.as_deref()),
+        ("--wav", args.wav.as_deref()),
+        ("--estimate", args.estimate.as_deref()),
+        ("--pal", args.pal.as_deref()),
+        ("--pha", args.pha.as_deref()),
+        ("--codebook", args.codebook.as_deref()),
+        ("--speaker", args.speaker.as_deref()),
+    ];
+    inputs.push(("(the .wav of --txy)", default_wav.as_deref()));
+    inputs.extend_from_slice(extra);
+    super::check_files(
+        &inputs,
+        &[
+            ("--out", args.out.as_deref()),
+            ("--out-csv", args.out_csv.as_deref()),
+            ("--svg", args.svg.as_deref()),
+        ],
+    )
 }
 
 fn load_shared(args: &EvalArgs, with_codebook: bool) -> Result<Shared, Error> {
@@ -189,6 +204,7 @@ fn analysis_settings(args: &EvalArgs) -> AnalysisSettings {
 fn probe(wav: &Path, settings: &AnalysisSettings) -> Result<f64, Error> {
     let info = analysis::probe_wav(wav)?;
     settings.analysis_rate_hz(info.sample_rate_hz)?;
+    settings.check_duration(wav, &info)?;
     Ok(info.duration_s())
 }
 
@@ -230,7 +246,8 @@ fn task_name(txy: &Path) -> String {
         .unwrap_or_else(|| txy.display().to_string())
 }
 
-fn run_one(args: &EvalArgs, txy_path: &Path) -> Result<(), Error> {
+/// One task: the staged outputs and the text for stdout.
+fn run_one(args: &EvalArgs, txy_path: &Path) -> Result<(super::Outputs, String), Error> {
     if args.out_csv.is_some() {
         return Err(Error::InvalidArgument("--out-csv goes with --dir".into()));
     }
@@ -282,19 +299,16 @@ fn run_one(args: &EvalArgs, txy_path: &Path) -> Result<(), Error> {
     }
     let mut outputs = super::Outputs::default();
     if let Some(path) = &args.out {
-        super::write_json(path, &ev)?;
-        outputs.wrote(path);
+        outputs.stage_json(path, &ev)?;
     }
     if let Some(path) = &args.svg {
-        vtinv::io::write_bytes_atomic(path, picture(&ev).as_bytes())?;
-        outputs.wrote(path);
+        outputs.stage_bytes(path, picture(&ev).as_bytes())?;
     }
-    outputs.commit();
-    print_task(&ev);
-    Ok(())
+    Ok((outputs, task_text(&ev)))
 }
 
-fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(), Error> {
+/// A speaker folder: the staged outputs and the text for stdout.
+fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(super::Outputs, String), Error> {
     if args.estimate.is_some() || args.wav.is_some() || args.svg.is_some() {
         return Err(Error::InvalidArgument(
             "--estimate, --wav and --svg go with --txy (one task), not --dir".into(),
@@ -310,6 +324,14 @@ fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(), Error> {
             .and(Some(dir.join("PHA.DAT")))
             .filter(|p| p.is_file())
     });
+    // No output may be one of the folder's files.
+    let mut folder_files: Vec<(&str, Option<&Path>)> =
+        vec![("PAL.DAT", pal.as_deref()), ("PHA.DAT", pha.as_deref())];
+    for t in &tasks {
+        folder_files.push(("(a task of --dir)", Some(&t.txy)));
+        folder_files.push(("(a task of --dir)", Some(&t.wav)));
+    }
+    check_files(args, &folder_files)?;
     let anatomy = read_anatomy(pal.as_deref(), pha.as_deref())?;
     if anatomy.pal.is_none() {
         eprintln!(
@@ -334,26 +356,48 @@ fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(), Error> {
     let shared = load_shared(args, true)?;
     let done = std::sync::atomic::AtomicUsize::new(0);
     let n = inputs.len();
-    let evals: Vec<Evaluation> = inputs
+    // A task that cannot be scored (silent, nothing voiced) is skipped with its reason; the
+    // folder fails only when no task can be scored.
+    let results: Vec<Result<Evaluation, String>> = inputs
         .par_iter()
-        .map(|(files, measured)| -> Result<Evaluation, Error> {
+        .map(|(files, measured)| {
             let wav = files.wav.as_ref().expect("folder tasks have a wav");
-            let est = invert_wav(&shared, wav, &settings)
-                .map_err(|e| Error::InvalidArgument(format!("{}: {e}", files.task)))?;
-            let ev = evaluate(
-                files,
-                &est,
-                measured,
-                anatomy.inputs(&shared),
-                &EvalSettings::default(),
-            )?;
+            let ev = invert_wav(&shared, wav, &settings).and_then(|est| {
+                evaluate(
+                    files,
+                    &est,
+                    measured,
+                    anatomy.inputs(&shared),
+                    &EvalSettings::default(),
+                )
+                .map_err(Error::from)
+            });
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             if !args.quiet {
                 eprintln!("  [{k}/{n}] {}", files.task);
             }
-            Ok(ev)
+            ev.map_err(|e| reason(&e))
         })
-        .collect::<Result<_, _>>()?;
+        .collect();
+    let mut evals: Vec<Evaluation> = Vec::with_capacity(results.len());
+    let mut skipped: Vec<(String, String)> = Vec::new();
+    for ((files, _), r) in inputs.iter().zip(results) {
+        match r {
+            Ok(ev) => evals.push(ev),
+            Err(why) => skipped.push((files.task.clone(), why)),
+        }
+    }
+    for (task, why) in &skipped {
+        eprintln!("warning: {task} skipped, not scored: {why}");
+    }
+    if evals.is_empty() {
+        let list: Vec<String> = skipped.iter().map(|(t, w)| format!("{t}: {w}")).collect();
+        return Err(Error::InvalidArgument(format!(
+            "no task of {} could be scored ({})",
+            dir.display(),
+            list.join("; ")
+        )));
+    }
     for ev in &evals {
         for w in &ev.warnings {
             eprintln!("warning: {w}");
@@ -363,38 +407,53 @@ fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(), Error> {
     if let Some(path) = &args.out_csv {
         let rows: Vec<(&str, &vtinv::eval::ScoreReport)> =
             evals.iter().map(|e| (e.task.as_str(), &e.scores)).collect();
-        vtinv::io::write_bytes_atomic(path, format_csv(&rows).as_bytes())?;
-        outputs.wrote(path);
+        outputs.stage_bytes(path, format_csv(&rows).as_bytes())?;
     }
     if let Some(path) = &args.out {
-        super::write_json(path, &evals)?;
-        outputs.wrote(path);
+        outputs.stage_json(path, &evals)?;
     }
-    outputs.commit();
-    print_summary(dir, &evals);
-    Ok(())
+    Ok((outputs, summary_text(dir, &evals, &skipped)))
+}
+
+/// An error as a reason in a list: without the `invalid argument: ` prefix, which the list's
+/// own error adds once.
+fn reason(e: &Error) -> String {
+    match e {
+        Error::InvalidArgument(m) => m.clone(),
+        e => e.to_string(),
+    }
 }
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".into(), |v| format!("{v:.digits$}"))
 }
 
-fn print_task(ev: &Evaluation) {
-    println!(
+/// The report of one task on stdout.
+fn task_text(ev: &Evaluation) -> String {
+    let mut text = String::new();
+    outln!(
+        text,
         "{}: {} frames scored against {}",
-        ev.task, ev.scores.frames_total, ev.txy
+        ev.task,
+        ev.scores.frames_total,
+        ev.txy
     );
     match &ev.alignment {
-        Some(a) => println!(
+        Some(a) => outln!(
+        text,
             "  alignment (palate): scale {:.3}, rotation {:.2} deg, translation ({:.2}, {:.2}) mm, \
              palate residual rms {:.2} mm",
             a.scale, a.rotation_deg, a.translation_mm[0], a.translation_mm[1], a.fit.rms_residual_mm
         ),
-        None => println!("  no alignment (no PAL.DAT): model frame"),
+        None => outln!(text, "  no alignment (no PAL.DAT): model frame"),
     }
-    println!("  pellet  frames  rmse_x  rmse_y  r_x     r_y     mean_dist (mm)");
+    outln!(
+        text,
+        "  pellet  frames  rmse_x  rmse_y  r_x     r_y     mean_dist (mm)"
+    );
     for p in &ev.scores.pellets {
-        println!(
+        outln!(
+            text,
             "  {:<6}  {:>6}  {:>6.2}  {:>6.2}  {:>6}  {:>6}  {:>6.2}",
             p.pellet.name(),
             p.frames,
@@ -407,7 +466,8 @@ fn print_task(ev: &Evaluation) {
     }
     if let Some(d) = &ev.outline_distances {
         for o in d {
-            println!(
+            outln!(
+                text,
                 "  {} to tongue outline: mean {:.2} mm, rms {:.2} mm ({} frames)",
                 o.pellet.name(),
                 o.mean_mm,
@@ -416,18 +476,26 @@ fn print_task(ev: &Evaluation) {
             );
         }
     }
-    println!(
+    outln!(
+        text,
         "  T1-T4: mean r {}, mean RMSE {} mm",
         fmt_opt(ev.scores.tongue_mean_r, 3),
         fmt_opt(ev.scores.tongue_mean_rmse_mm, 2)
     );
+    text
 }
 
-fn print_summary(dir: &Path, evals: &[Evaluation]) {
-    println!("{}: {} tasks", dir.display(), evals.len());
-    println!("  task        T1-T4 mean r   mean RMSE (mm)");
+/// The table of a folder on stdout.
+fn summary_text(dir: &Path, evals: &[Evaluation], skipped: &[(String, String)]) -> String {
+    let mut text = String::new();
+    outln!(text, "{}: {} tasks", dir.display(), evals.len());
+    if !skipped.is_empty() {
+        outln!(text, "  skipped (not scored): {}", skipped.len());
+    }
+    outln!(text, "  task        T1-T4 mean r   mean RMSE (mm)");
     for e in evals {
-        println!(
+        outln!(
+            text,
             "  {:<10}  {:>12}   {:>14}",
             e.task,
             fmt_opt(e.scores.tongue_mean_r, 3),
@@ -438,11 +506,16 @@ fn print_summary(dir: &Path, evals: &[Evaluation]) {
         let v: Vec<f64> = evals.iter().filter_map(f).collect();
         (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
     };
-    println!(
+    outln!(
+        text,
         "  over tasks, T1-T4: mean r {}, mean RMSE {} mm",
         fmt_opt(mean(&|e| e.scores.tongue_mean_r), 3),
         fmt_opt(mean(&|e| e.scores.tongue_mean_rmse_mm), 2)
     );
+    for (task, why) in skipped {
+        outln!(text, "  {task:<10}  skipped: {why}");
+    }
+    text
 }
 
 /// Measured (dots) and estimated (lines) x and y of every pellet over time, mm.

@@ -63,7 +63,13 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
         .map_or(ChannelSelect::Mix, ChannelSelect::Index);
 
     // Everything that can be wrong with the input is found before any output file exists.
-    super::check_outputs(&[args.out.as_deref(), args.svg.as_deref()])?;
+    super::check_files(
+        &[("INPUT", Some(&args.input))],
+        &[
+            ("--out", args.out.as_deref()),
+            ("--svg", args.svg.as_deref()),
+        ],
+    )?;
     super::probe_input(&args.input, &settings, channel)?;
     let mut outputs = super::Outputs::default();
 
@@ -84,11 +90,10 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
     let summary = match &args.out {
         Some(path) => {
             let mut summary = None;
-            vtinv::io::write_atomic(path, |w| {
+            outputs.stage(path, |w| {
                 summary = Some(write_rows(w, path)?);
-                Ok::<(), vtinv::Error>(())
+                Ok(())
             })?;
-            outputs.wrote(path);
             summary
         }
         None => {
@@ -114,9 +119,7 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
         let spec = analysis::plot::spectrogram_wav(&args.input, channel, &settings, &times)?;
         let title = format!("{}: formants over spectrogram", args.input.display());
         let doc = analysis::plot::render_tracks_svg(&spec, &track, &title);
-        vtinv::io::write_bytes_atomic(svg_path, doc.as_bytes())?;
-        outputs.wrote(svg_path);
+        outputs.stage_bytes(svg_path, doc.as_bytes())?;
     }
-    outputs.commit();
-    Ok(())
+    outputs.commit()
 }

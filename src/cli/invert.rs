@@ -4,12 +4,12 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use vtinv::acoustics::{
-    normalize_peak, synthesize, write_wav, AreaFunction, Section, SynthesisSettings,
+    encode_wav, normalize_peak, synthesize, AreaFunction, Section, SynthesisSettings,
 };
 use vtinv::analysis::{AnalysisSettings, ChannelSelect};
 use vtinv::codebook::{self, Codebook, ModelForward};
 use vtinv::eval::fixture::{synth_txy, FixtureOptions};
-use vtinv::eval::xrmb::{write_txy, Pellet, PelletTrack};
+use vtinv::eval::xrmb::{format_txy, Pellet, PelletTrack};
 use vtinv::inverse::{self, Inversion, InversionSettings, Problem, Source};
 use vtinv::model::render;
 use vtinv::svg::{Panel, Svg};
@@ -38,7 +38,8 @@ pub struct InvertArgs {
     /// Resynthesis of the estimate (WAV, 16 kHz).
     #[arg(long)]
     pub wav: Option<PathBuf>,
-    /// Worker threads (default: all cores). The result does not depend on it.
+    /// Worker threads (default: all cores; at most the larger of 256 and 4 x the cores). The
+    /// result does not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
     /// Speaker anatomy (JSON); the codebook must have been built for it.
@@ -88,11 +89,6 @@ pub struct InvertArgs {
 
 pub fn run(args: InvertArgs) -> Result<(), Error> {
     let start = Instant::now();
-    if args.threads == Some(0) {
-        return Err(Error::InvalidArgument(
-            "--threads must be at least 1".into(),
-        ));
-    }
     if !(args.step_ms.is_finite() && args.step_ms >= 1.0 && args.step_ms <= 100.0) {
         return Err(Error::InvalidArgument(format!(
             "--step-ms {}: must be 1-100 ms",
@@ -119,12 +115,20 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     let channel = args
         .channel
         .map_or(ChannelSelect::Mix, ChannelSelect::Index);
-    super::check_outputs(&[
-        args.out.as_deref(),
-        args.txy.as_deref(),
-        args.svg.as_deref(),
-        args.wav.as_deref(),
-    ])?;
+    super::check_files(
+        &[
+            ("INPUT", Some(&args.input)),
+            ("--codebook", args.codebook.as_deref()),
+            ("--speaker", args.speaker.as_deref()),
+        ],
+        &[
+            ("--out", args.out.as_deref()),
+            ("--txy", args.txy.as_deref()),
+            ("--svg", args.svg.as_deref()),
+            ("--wav", args.wav.as_deref()),
+        ],
+    )?;
+    let pool = super::thread_pool(args.threads)?;
     // Input checks first (WAV, codebook, model), before any work or output.
     let info = super::probe_input(&args.input, &analysis_settings, channel)?;
     let speaker = super::load_speaker(args.speaker.as_ref())?;
@@ -154,38 +158,45 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
         }
         Ok(inv)
     };
-    let mut inv = match args.threads {
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| codebook::CodebookError::ThreadPool(e.to_string()))?
-            .install(work)?,
-        None => work()?,
-    };
+    let mut inv = super::run_in(&pool, work)?;
     inv.codebook = codebook_name;
     inv.summary.elapsed_s = start.elapsed().as_secs_f64();
-    // --txy and --wav can fail on what the inversion found (no frames, nothing voiced):
-    // `outputs` removes what was written before such a failure.
+    // --txy and --wav can fail on what the inversion found: `outputs` renames the staged
+    // files into place only once all of them are written.
     let mut outputs = super::Outputs::default();
     if let Some(path) = &args.out {
-        super::write_json(path, &inv)?;
-        outputs.wrote(path);
+        outputs.stage_json(path, &inv)?;
     }
+    // Without a voiced frame there are no points and no shapes: the result (with its note)
+    // and the picture are written, the point track and the resynthesis are not.
+    let nothing_inverted = inv.summary.refined_frames == 0;
+    let mut not_written: Vec<String> = Vec::new();
     if let Some(path) = &args.txy {
-        write_points_txy(path, &inv)?;
-        outputs.wrote(path);
+        if nothing_inverted {
+            not_written.push(format!("--txy {}", path.display()));
+        } else {
+            outputs.stage_bytes(path, points_txy(&inv)?.as_bytes())?;
+        }
     }
     if let Some(path) = &args.svg {
-        vtinv::io::write_bytes_atomic(path, picture(&forward, &inv, &args.input).as_bytes())?;
-        outputs.wrote(path);
+        outputs.stage_bytes(path, picture(&forward, &inv, &args.input).as_bytes())?;
     }
     if let Some(path) = &args.wav {
-        resynthesise(path, &inv, info.duration_s())?;
-        outputs.wrote(path);
+        match resynthesise(path, &inv, info.duration_s())? {
+            Some(bytes) => outputs.stage_bytes(path, &bytes)?,
+            None => not_written.push(format!("--wav {}", path.display())),
+        }
     }
-    outputs.commit();
-    print_summary(&inv, &args.input, info.duration_s());
-    Ok(())
+    if !not_written.is_empty() {
+        eprintln!(
+            "note: {} not written: no frame of {} was voiced, so there are no points or shapes \
+             to write",
+            not_written.join(" and "),
+            args.input.display()
+        );
+    }
+    super::print_stdout(&summary(&inv, &args.input, info.duration_s()))?;
+    outputs.commit()
 }
 
 fn parse_scale(text: &str) -> Result<Option<f64>, Error> {
@@ -230,7 +241,9 @@ fn progress_bar(quiet: bool) -> Option<indicatif::ProgressBar> {
     Some(bar)
 }
 
-fn print_summary(inv: &Inversion, input: &Path, duration_s: f64) {
+/// The summary printed on stdout.
+fn summary(inv: &Inversion, input: &Path, duration_s: f64) -> String {
+    let mut text = String::new();
     let s = &inv.summary;
     let fmt = |e: &[Option<f64>; 4]| -> String {
         e.iter()
@@ -238,7 +251,8 @@ fn print_summary(inv: &Inversion, input: &Path, duration_s: f64) {
             .collect::<Vec<_>>()
             .join(", ")
     };
-    println!(
+    outln!(
+        text,
         "{}: {:.2} s, {} frames, {} voiced, {} inverted",
         input.display(),
         duration_s,
@@ -247,47 +261,55 @@ fn print_summary(inv: &Inversion, input: &Path, duration_s: f64) {
         s.refined_frames
     );
     if let Some(hz) = inv.analysis_max_formant_hz {
-        println!("  analysis ceiling (max formant): {hz:.0} Hz");
+        outln!(text, "  analysis ceiling (max formant): {hz:.0} Hz");
     }
     if s.formant_scale != 1.0 {
-        println!("  speaker formant scale: {:.3}", s.formant_scale);
+        outln!(text, "  speaker formant scale: {:.3}", s.formant_scale);
     }
-    println!(
+    outln!(
+        text,
         "  mean formant misfit F1-F4 (static):  {}",
         fmt(&s.mean_formant_error_pct)
     );
     if let Some(d) = &s.dynamic_mean_formant_error_pct {
-        println!("  mean formant misfit F1-F4 (dynamic): {}", fmt(d));
+        outln!(text, "  mean formant misfit F1-F4 (dynamic): {}", fmt(d));
     }
     if !inv.targets.is_empty() {
-        println!("  targets: {}", inv.targets.len() / 3);
+        outln!(text, "  targets: {}", inv.targets.len() / 3);
     }
     if s.jaw_through_teeth_frames > 0 {
-        println!(
+        outln!(
+            text,
             "  warning: jaw through the upper teeth in {} of {} static frames (up to {:.1} mm; \
              the area function stops it at occlusion, MNI and the tongue points do not: a \
              known model defect, see README)",
-            s.jaw_through_teeth_frames, s.refined_frames, s.max_jaw_through_teeth_mm
+            s.jaw_through_teeth_frames,
+            s.refined_frames,
+            s.max_jaw_through_teeth_mm
         );
     }
     if let Some(n) = s.dynamic_jaw_through_teeth_frames.filter(|&n| n > 0) {
-        println!(
+        outln!(
+            text,
             "  dynamic re-simulation: jaw through the upper teeth in {n} of {} frames (its jaw \
              is not limited; see README)",
             s.frames
         );
     }
     if let Some(n) = &s.note {
-        println!("  note: {n}");
+        outln!(text, "  note: {n}");
     }
-    println!(
+    outln!(
+        text,
         "  time taken: {:.2} s ({:.2} x real time)",
         s.elapsed_s,
         duration_s / s.elapsed_s.max(1e-9)
     );
+    text
 }
 
-fn write_points_txy(path: &Path, inv: &Inversion) -> Result<(), Error> {
+/// The points of the result as the text of an XRMB-style .txy file.
+fn points_txy(inv: &Inversion) -> Result<String, Error> {
     let times: Vec<f64> = inv.frames.iter().map(|f| f.time_s).collect();
     let tracks: Vec<PelletTrack> = Pellet::ALL
         .iter()
@@ -307,16 +329,18 @@ fn write_points_txy(path: &Path, inv: &Inversion) -> Result<(), Error> {
         })
         .collect();
     if times.is_empty() {
+        // Not reached from the command line: a recording without analysis frames is refused.
         return Err(Error::InvalidArgument(
             "--txy: the recording has no analysis frames".into(),
         ));
     }
     let txy = synth_txy(&tracks, &FixtureOptions::default())?;
-    write_txy(path, &txy)?;
-    Ok(())
+    Ok(format_txy(&txy)?)
 }
 
-fn resynthesise(path: &Path, inv: &Inversion, duration_s: f64) -> Result<(), Error> {
+/// The resynthesis of the estimate as WAV bytes (`path` names the file in errors); `None`
+/// when no frame has a shape (nothing voiced was inverted).
+fn resynthesise(path: &Path, inv: &Inversion, duration_s: f64) -> Result<Option<Vec<u8>>, Error> {
     let mut frames: Vec<(f64, AreaFunction)> = Vec::new();
     for f in &inv.frames {
         if let Some(a) = &f.area_function {
@@ -332,9 +356,7 @@ fn resynthesise(path: &Path, inv: &Inversion, duration_s: f64) -> Result<(), Err
         }
     }
     if frames.is_empty() {
-        return Err(Error::InvalidArgument(
-            "--wav: no voiced frame was inverted, nothing to resynthesise".into(),
-        ));
+        return Ok(None);
     }
     let f0: Vec<(f64, f64)> = inv
         .frames
@@ -358,8 +380,7 @@ fn resynthesise(path: &Path, inv: &Inversion, duration_s: f64) -> Result<(), Err
     };
     let mut samples = synthesize(&frames, &f0_at, duration_s, &settings)?;
     normalize_peak(&mut samples, 0.9);
-    write_wav(path, &samples, 16000)?;
-    Ok(())
+    encode_wav(path, &samples, 16000).map(Some)
 }
 
 /// Formant tracks (measured dots, model lines) over time, and midsagittal shapes at up to

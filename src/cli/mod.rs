@@ -1,5 +1,14 @@
 //! One file per subcommand: argument struct + `run`.
 
+/// `println!` into a `String`, printed at the end with [`print_stdout`] (which reports a
+/// failed write instead of panicking); formatting into a `String` cannot fail.
+macro_rules! outln {
+    ($buf:expr, $($arg:tt)*) => {{
+        use std::fmt::Write as _;
+        let _ = writeln!($buf, $($arg)*);
+    }};
+}
+
 pub mod articulate;
 pub mod codebook;
 pub mod eval;
@@ -11,7 +20,7 @@ pub mod tube;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use vtinv::io::{write_atomic, IoError};
+use vtinv::io::IoError;
 use vtinv::model::Speaker;
 
 /// The speaker of `--speaker FILE`, or the embedded default.
@@ -22,68 +31,174 @@ pub fn load_speaker(path: Option<&PathBuf>) -> Result<Speaker, vtinv::Error> {
     })
 }
 
-/// Check every output path of a command before any work, so that a bad path is reported at
-/// once, not after a long run: each must be a file in an existing directory, and no path may be
-/// given twice (one output would replace the other).
-pub fn check_outputs(paths: &[Option<&Path>]) -> Result<(), vtinv::Error> {
-    let given: Vec<&Path> = paths.iter().flatten().copied().collect();
-    for (i, p) in given.iter().enumerate() {
-        vtinv::io::check_output_path(p)?;
-        if given[..i].contains(p) {
-            return Err(vtinv::Error::InvalidArgument(format!(
-                "{} is given for two outputs",
-                p.display()
-            )));
+/// Check every input and output path of a command before any work, so that a bad path is
+/// reported at once, not after a long run, and no input is ever overwritten: each output must
+/// be a file in an existing directory, no two outputs may be the same file (one would replace
+/// the other), and no output may be the same file as an input (it would be destroyed).
+/// Entries are `(option, path)`: the option (`--out`, or `INPUT` for a positional argument)
+/// names the path in the error. Paths are compared as files (canonicalised, so `./a` and `a`,
+/// or a symlink and its target, are one file); devices and FIFOs (`/dev/stdout`) are not
+/// compared with the inputs.
+pub fn check_files(
+    inputs: &[(&str, Option<&Path>)],
+    outputs: &[(&str, Option<&Path>)],
+) -> Result<(), vtinv::Error> {
+    let inputs: Vec<(&str, &Path)> = inputs
+        .iter()
+        .filter_map(|(o, p)| p.map(|p| (*o, p)))
+        .collect();
+    let outputs: Vec<(&str, &Path)> = outputs
+        .iter()
+        .filter_map(|(o, p)| p.map(|p| (*o, p)))
+        .collect();
+    let input_ids: Vec<Option<PathBuf>> = inputs.iter().map(|(_, p)| file_identity(p)).collect();
+    let mut output_ids: Vec<Option<PathBuf>> = Vec::with_capacity(outputs.len());
+    for (i, &(option, path)) in outputs.iter().enumerate() {
+        vtinv::io::check_output_path(path)?;
+        let id = file_identity(path);
+        for (j, &(other, other_path)) in outputs[..i].iter().enumerate() {
+            if other_path == path || (id.is_some() && output_ids[j] == id) {
+                return Err(vtinv::Error::InvalidArgument(format!(
+                    "{} is given for two outputs ({other} {} and {option} {}): one would \
+                     replace the other",
+                    path.display(),
+                    other_path.display(),
+                    path.display()
+                )));
+            }
         }
+        for (k, &(input, input_path)) in inputs.iter().enumerate() {
+            if id.is_some() && input_ids[k] == id {
+                return Err(vtinv::Error::InvalidArgument(format!(
+                    "{option} {} is the same file as the input {input} {}: refusing to \
+                     overwrite an input",
+                    path.display(),
+                    input_path.display()
+                )));
+            }
+        }
+        output_ids.push(id);
     }
     Ok(())
 }
 
-/// The output files a command has written so far. Each is written atomically on its own; if
-/// the command fails before [`Outputs::commit`] (a later output cannot be made or written),
-/// dropping this removes the ones already written, so a failed command leaves none of its
-/// outputs behind.
+/// What identifies the file at `path` for [`check_files`]: its canonical path when it is a
+/// regular file, the canonical directory joined with the name when it does not exist yet,
+/// `None` for a device, FIFO or directory (not compared).
+fn file_identity(path: &Path) -> Option<PathBuf> {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => std::fs::canonicalize(path).ok(),
+        Ok(_) => None,
+        Err(_) => {
+            let name = path.file_name()?;
+            let dir = match path.parent() {
+                Some(d) if !d.as_os_str().is_empty() => d,
+                _ => Path::new("."),
+            };
+            std::fs::canonicalize(dir).ok().map(|d| d.join(name))
+        }
+    }
+}
+
+/// The output files of a command, staged: each is written completely to its temporary file
+/// ([`vtinv::io::write_staged`]) and renamed into place only by [`Outputs::commit`], once
+/// the whole command has succeeded. If the command fails first, dropping this removes the
+/// temporary files: every file that existed before is untouched and no new one is left.
 #[derive(Default)]
 pub struct Outputs {
-    written: Vec<PathBuf>,
-    committed: bool,
+    staged: Vec<vtinv::io::StagedFile>,
 }
 
 impl Outputs {
-    pub fn wrote(&mut self, path: &Path) {
-        self.written.push(path.to_path_buf());
-    }
-    pub fn commit(mut self) {
-        self.committed = true;
-    }
-}
-
-impl Drop for Outputs {
-    fn drop(&mut self) {
-        if self.committed {
-            return;
-        }
-        for p in &self.written {
-            // Regular files only: never remove a device or FIFO written in place.
-            if std::fs::symlink_metadata(p).is_ok_and(|m| m.is_file()) {
-                let _ = std::fs::remove_file(p);
-            }
-        }
-    }
-}
-
-/// Write a value as one JSON document, atomically.
-pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), vtinv::Error> {
-    write_atomic(path, |w| -> Result<(), vtinv::Error> {
-        serde_json::to_writer(&mut *w, value)
-            .map_err(|e| IoError::write(path, std::io::Error::other(e)))?;
-        w.write_all(b"\n").map_err(|e| IoError::write(path, e))?;
+    /// Stage an output written by `fill` into a buffered temporary file.
+    pub fn stage<F>(&mut self, path: &Path, fill: F) -> Result<(), vtinv::Error>
+    where
+        F: FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<(), vtinv::Error>,
+    {
+        self.staged.push(vtinv::io::write_staged(path, fill)?);
         Ok(())
-    })
+    }
+
+    /// Stage an output given as a whole byte buffer.
+    pub fn stage_bytes(&mut self, path: &Path, bytes: &[u8]) -> Result<(), vtinv::Error> {
+        self.staged
+            .push(vtinv::io::write_bytes_staged(path, bytes)?);
+        Ok(())
+    }
+
+    /// Stage a value as one JSON document.
+    pub fn stage_json<T: serde::Serialize>(
+        &mut self,
+        path: &Path,
+        value: &T,
+    ) -> Result<(), vtinv::Error> {
+        self.stage(path, |w| {
+            serde_json::to_writer(&mut *w, value)
+                .map_err(|e| IoError::write(path, std::io::Error::other(e)))?;
+            w.write_all(b"\n").map_err(|e| IoError::write(path, e))?;
+            Ok(())
+        })
+    }
+
+    /// Rename every staged output into place, in the order staged.
+    pub fn commit(self) -> Result<(), vtinv::Error> {
+        for f in self.staged {
+            f.commit()?;
+        }
+        Ok(())
+    }
+}
+
+/// Write text to standard output, reporting a failure (a closed pipe, a full disk) as an
+/// error instead of the panic of `print!`.
+pub fn print_stdout(text: &str) -> Result<(), vtinv::Error> {
+    let path = Path::new("<stdout>");
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .map_err(|e| IoError::write(path, e).into())
+}
+
+/// Worker threads of `--threads` beyond which a request is refused: far above any useful
+/// count, low enough that a typo cannot make the command spawn thousands of threads.
+pub fn max_threads() -> usize {
+    256.max(4 * cores())
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// The rayon pool of `--threads N` (`None`: rayon's global pool, one thread per core). `N`
+/// must be 1..=[`max_threads`].
+pub fn thread_pool(threads: Option<usize>) -> Result<Option<rayon::ThreadPool>, vtinv::Error> {
+    let Some(n) = threads else {
+        return Ok(None);
+    };
+    let max = max_threads();
+    if n == 0 || n > max {
+        return Err(vtinv::Error::InvalidArgument(format!(
+            "--threads {n}: must be 1-{max} (at most the larger of 256 and 4 x the {} cores)",
+            cores()
+        )));
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .map(Some)
+        .map_err(|e| vtinv::codebook::CodebookError::ThreadPool(e.to_string()).into())
+}
+
+/// Run `work` in the pool of [`thread_pool`], or directly when there is none.
+pub fn run_in<T: Send>(pool: &Option<rayon::ThreadPool>, work: impl FnOnce() -> T + Send) -> T {
+    match pool {
+        Some(p) => p.install(work),
+        None => work(),
+    }
 }
 
 /// Check a WAV input against the analysis settings and the channel choice before any work or
-/// output: readable, supported rate, existing channel.
+/// output: readable, supported rate, long enough for an analysis frame, existing channel.
 pub fn probe_input(
     path: &Path,
     settings: &vtinv::analysis::AnalysisSettings,
@@ -92,6 +207,7 @@ pub fn probe_input(
     use vtinv::analysis::{probe_wav, AnalysisError, ChannelSelect};
     let info = probe_wav(path)?;
     settings.analysis_rate_hz(info.sample_rate_hz)?;
+    settings.check_duration(path, &info)?;
     if let ChannelSelect::Index(c) = channel {
         if c >= info.channels {
             return Err(AnalysisError::Channel {

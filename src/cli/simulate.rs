@@ -4,9 +4,9 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 use vtinv::acoustics::{
-    area_function_of, area_function_panel, draw_area_function, draw_transfer_function,
-    normalize_peak, spectrum, synthesize, transfer_function_panel, write_wav, AreaFunction,
-    FormantSettings, FormantSolver, SynthesisSettings, TransferSettings,
+    area_function_of, area_function_panel, draw_area_function, draw_transfer_function, encode_wav,
+    normalize_peak, spectrum, synthesize, transfer_function_panel, AreaFunction, FormantSettings,
+    FormantSolver, SynthesisSettings, TransferSettings,
 };
 use vtinv::model::tract::{TractGrid, TractSettings};
 use vtinv::model::{render, Model, Simulator, SimulatorSettings};
@@ -19,14 +19,14 @@ pub struct SimulateArgs {
     /// named stay at 0.
     #[arg(long, default_value = "")]
     pub activation: String,
-    /// Simulated duration (s).
-    #[arg(long, default_value_t = 0.5)]
+    /// Simulated duration (s), at most 60.
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pub duration: f64,
-    /// Integration time step (ms).
-    #[arg(long, default_value_t = 2.0)]
+    /// Integration time step (ms): 0.1-20, and at most 100000 steps in all.
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     pub step_ms: f64,
     /// Interval between written frames (ms).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub frame_ms: f64,
     /// Speaker anatomy file (JSON); default: the embedded adult male.
     #[arg(long)]
@@ -49,7 +49,7 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 16000)]
     pub sample_rate: u32,
     /// Fundamental frequency of the synthesis (Hz).
-    #[arg(long, default_value_t = 120.0)]
+    #[arg(long, default_value_t = 120.0, allow_negative_numbers = true)]
     pub f0: f64,
 }
 
@@ -75,6 +75,14 @@ struct Run<'a> {
     activations: Vec<f64>,
     frames: Vec<Frame>,
 }
+
+/// Bounds of `--step-ms` (ms): below 0.1 ms the step buys no accuracy, only time; the
+/// simulator itself allows at most 20 ms.
+const MIN_STEP_MS: f64 = 0.1;
+const MAX_STEP_MS: f64 = 20.0;
+/// Most integration steps of one run (60 s at the default 2 ms is 30000), so that no
+/// combination of options runs for hours.
+const MAX_STEPS: usize = 100_000;
 
 pub fn parse_activations(text: &str) -> Result<Vec<(String, f64)>, Error> {
     let mut out = Vec::new();
@@ -105,6 +113,22 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
             args.frame_ms
         )));
     }
+    if !(args.step_ms.is_finite() && (MIN_STEP_MS..=MAX_STEP_MS).contains(&args.step_ms)) {
+        return Err(Error::InvalidArgument(format!(
+            "--step-ms {}: the integration time step must be in [{MIN_STEP_MS}, {MAX_STEP_MS}] ms",
+            vtinv::error::compact_number(args.step_ms)
+        )));
+    }
+    let steps = (args.duration / (args.step_ms / 1000.0)).round().max(1.0);
+    if steps > MAX_STEPS as f64 {
+        return Err(Error::InvalidArgument(format!(
+            "--duration {} s in steps of {} ms is {} steps, more than {MAX_STEPS}: use a longer \
+             --step-ms or a shorter --duration",
+            args.duration,
+            args.step_ms,
+            vtinv::error::compact_number(steps)
+        )));
+    }
     if !(args.f0.is_finite() && (30.0..=1000.0).contains(&args.f0)) {
         return Err(Error::InvalidArgument(format!(
             "--f0 {} must be in [30, 1000] Hz",
@@ -117,12 +141,15 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
             args.sample_rate
         )));
     }
-    super::check_outputs(&[
-        args.out.as_deref(),
-        args.svg.as_deref(),
-        args.wav.as_deref(),
-        args.area.as_deref(),
-    ])?;
+    super::check_files(
+        &[("--speaker", args.speaker.as_deref())],
+        &[
+            ("--out", args.out.as_deref()),
+            ("--svg", args.svg.as_deref()),
+            ("--wav", args.wav.as_deref()),
+            ("--area", args.area.as_deref()),
+        ],
+    )?;
     let speaker = super::load_speaker(args.speaker.as_ref())?;
     let model = Model::new(&speaker)?;
     let grid = TractGrid::new(&model, &TractSettings::for_speaker(&speaker))?;
@@ -165,13 +192,12 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
         .last()
         .map(|f| f.formants_hz.clone())
         .unwrap_or_default();
-    // The synthesis for --wav can still fail after --svg and --area are written.
+    // The synthesis for --wav can still fail after --svg and --area are staged.
     let mut outputs = super::Outputs::default();
     if let Some(path) = &args.svg {
         let title = format!("{} after {:.3} s", args.activation, sim.time());
         let picture = picture(&model, sim.positions(), &tracts, &title)?;
-        vtinv::io::write_bytes_atomic(path, picture.as_bytes())?;
-        outputs.wrote(path);
+        outputs.stage_bytes(path, picture.as_bytes())?;
     }
     if let Some(path) = &args.area {
         let mut text = String::from("time_s,section,length_cm,area_cm2\n");
@@ -183,8 +209,7 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
                 ));
             }
         }
-        vtinv::io::write_bytes_atomic(path, text.as_bytes())?;
-        outputs.wrote(path);
+        outputs.stage_bytes(path, text.as_bytes())?;
     }
     if let Some(path) = &args.wav {
         let synthesis = SynthesisSettings {
@@ -194,8 +219,7 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
         let f0 = args.f0;
         let mut samples = synthesize(&tracts, &|_| f0, sim.time(), &synthesis)?;
         normalize_peak(&mut samples, 0.9);
-        write_wav(path, &samples, args.sample_rate)?;
-        outputs.wrote(path);
+        outputs.stage_bytes(path, &encode_wav(path, &samples, args.sample_rate)?)?;
     }
     if let Some(path) = &args.out {
         let run = Run {
@@ -207,12 +231,13 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
             activations: map.clone(),
             frames,
         };
-        super::write_json(path, &run)?;
+        outputs.stage_json(path, &run)?;
     }
-    outputs.commit();
+    let mut text = String::new();
     let p = model.named_points(sim.positions());
     let r = model.named_points(&model.body.rest);
-    println!(
+    outln!(
+        text,
         "simulated {:.3} s in {} steps of {} ms",
         sim.time(),
         steps,
@@ -227,7 +252,8 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
         "hyoid",
     ] {
         if let (Some(a), Some(b)) = (r.get(name), p.get(name)) {
-            println!(
+            outln!(
+                text,
                 "  {name:<14} moved ({:+.2}, {:+.2}) mm",
                 10.0 * (b[0] - a[0]),
                 10.0 * (b[1] - a[1])
@@ -239,7 +265,8 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
         .take(4)
         .map(|f| format!("{f:.0}"))
         .collect();
-    println!(
+    outln!(
+        text,
         "  formants at the end: {} Hz",
         if shown.is_empty() {
             "none (closed tract)".into()
@@ -247,11 +274,13 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
             shown.join(", ")
         }
     );
-    println!(
+    outln!(
+        text,
         "  largest mesh volume error at the end: {:.2} %",
         100.0 * last
     );
-    Ok(())
+    super::print_stdout(&text)?;
+    outputs.commit()
 }
 
 /// The rest and final midsagittal shapes, and the last frame's area and transfer functions.

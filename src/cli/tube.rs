@@ -1,10 +1,8 @@
 //! `vtinv tube AREAS.csv`: formants and bandwidths of an area function.
 
-use std::io::Write as _;
 use std::path::PathBuf;
 
 use vtinv::acoustics::{self, AreaFunction, FormantSettings, TransferSettings};
-use vtinv::io::{write_atomic, IoError};
 
 #[derive(clap::Args)]
 pub struct TubeArgs {
@@ -40,7 +38,10 @@ pub fn run(args: TubeArgs) -> Result<(), vtinv::Error> {
             args.max_freq
         )));
     }
-    super::check_outputs(&[args.spectrum.as_deref()])?;
+    super::check_files(
+        &[("AREAS", Some(&args.areas))],
+        &[("--spectrum", args.spectrum.as_deref())],
+    )?;
     let af = AreaFunction::read_csv(&args.areas)?;
     let settings = if args.lossless {
         TransferSettings::lossless()
@@ -58,21 +59,20 @@ pub fn run(args: TubeArgs) -> Result<(), vtinv::Error> {
     };
     let f = acoustics::formants(&af, &settings, &formant_settings)?;
 
+    let mut outputs = super::Outputs::default();
     if let Some(path) = &args.spectrum {
         let n = ((args.max_freq / SPECTRUM_STEP_HZ).ceil() as usize + 1).clamp(2, 100_001);
         let sp = acoustics::spectrum(&af, &settings, args.max_freq, n)?;
         let db = sp.magnitude_db();
-        write_atomic::<vtinv::Error, _>(path, |w| {
-            let mut text = String::with_capacity(24 * n);
-            text.push_str("freq_hz,magnitude_db\n");
-            for (fr, d) in sp.freqs_hz.iter().zip(&db) {
-                text.push_str(&format!("{fr:.3},{d:.4}\n"));
-            }
-            w.write_all(text.as_bytes())
-                .map_err(|e| IoError::write(path, e).into())
-        })?;
+        let mut text = String::with_capacity(24 * n);
+        text.push_str("freq_hz,magnitude_db\n");
+        for (fr, d) in sp.freqs_hz.iter().zip(&db) {
+            text.push_str(&format!("{fr:.3},{d:.4}\n"));
+        }
+        outputs.stage_bytes(path, text.as_bytes())?;
     }
 
+    let mut text = String::new();
     if args.json {
         // Millihertz is far below the model's accuracy; round so the JSON stays readable.
         let round = |v: &[f64]| {
@@ -84,9 +84,10 @@ pub fn run(args: TubeArgs) -> Result<(), vtinv::Error> {
             "formants_hz": round(f.frequencies()),
             "bandwidths_hz": round(f.bandwidths()),
         });
-        println!("{v}");
+        outln!(text, "{v}");
     } else {
-        println!(
+        outln!(
+            text,
             "{} sections, length {:.2} cm, {} model",
             af.len(),
             af.total_length_cm(),
@@ -94,16 +95,17 @@ pub fn run(args: TubeArgs) -> Result<(), vtinv::Error> {
         );
         if f.is_empty() {
             if af.is_closed() {
-                println!("no formants: the tract is closed (an area is 0)");
+                outln!(text, "no formants: the tract is closed (an area is 0)");
             } else {
-                println!("no formants below {} Hz", args.max_freq);
+                outln!(text, "no formants below {} Hz", args.max_freq);
             }
         } else {
-            println!("formant  frequency_hz  bandwidth_hz");
+            outln!(text, "formant  frequency_hz  bandwidth_hz");
             for (i, (fr, bw)) in f.frequencies().iter().zip(f.bandwidths()).enumerate() {
-                println!("F{:<7} {:>12.1}  {:>12.1}", i + 1, fr, bw);
+                outln!(text, "F{:<7} {:>12.1}  {:>12.1}", i + 1, fr, bw);
             }
         }
     }
-    Ok(())
+    super::print_stdout(&text)?;
+    outputs.commit()
 }

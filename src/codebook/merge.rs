@@ -129,8 +129,7 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<MergeReport, CodebookError
         gaps.push((at, n_total));
     }
     if !overlaps.is_empty() {
-        return Err(CodebookError::DuplicateShards {
-            duplicated: Vec::new(),
+        return Err(CodebookError::OverlappingShards {
             detail: overlaps.join("; "),
         });
     }

@@ -112,12 +112,15 @@ pub enum CodebookError {
         count: u32,
         gaps: String,
     },
-    /// Shards given twice (or overlapping entry ranges) to a merge.
+    /// Shards given twice to a merge.
     #[error("cannot merge: duplicated shard(s) {duplicated:?} ({detail})")]
     DuplicateShards {
         duplicated: Vec<u32>,
         detail: String,
     },
+    /// Shards of a merge whose entry ranges overlap (e.g. from different shard counts).
+    #[error("cannot merge: overlapping shards: {detail}")]
+    OverlappingShards { detail: String },
     /// A journal (`OUT.partial`) exists but belongs to another build.
     #[error(
         "{path}: resume journal belongs to a different build ({reason}); delete it or build \

@@ -78,14 +78,27 @@ struct FileTarget {
     time_ms: f64,
     #[serde(default)]
     phone: Option<String>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exactly_two")]
     tongue_tip_mm: Option<[f64; 2]>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exactly_two")]
     tongue_dorsum_mm: Option<[f64; 2]>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exactly_two")]
     jaw_mm: Option<[f64; 2]>,
     #[serde(default)]
     lip_rounding: Option<f64>,
+}
+
+/// A point `[x, y]`: exactly two numbers (serde's fixed-size array reads the first two of a
+/// longer list and drops the rest silently).
+fn exactly_two<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 2]>, D::Error> {
+    let v: Vec<f64> = Deserialize::deserialize(d)?;
+    match v[..] {
+        [x, y] => Ok(Some([x, y])),
+        _ => Err(serde::de::Error::custom(format!(
+            "a point is [x, y] (2 numbers, mm), got {} number(s)",
+            v.len()
+        ))),
+    }
 }
 
 impl TargetSequence {

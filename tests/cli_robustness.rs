@@ -1,0 +1,352 @@
+//! Bad command lines and failing outputs, every command: an output that is an input is
+//! refused before any work, a failed command leaves every file as it was, a failed write to
+//! stdout is an error (not a panic), and absurd thread counts are refused. Tiny inputs only.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+use common::vtinv;
+use vtinv::analysis::testsignal::{steady_vowel, write_wav_16bit, MALE_VOWELS};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vtinv-robust-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// `vtinv args` with stdout on `/dev/full` (every write fails with "no space left").
+fn vtinv_stdout_full(args: &[&str]) -> Output {
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .expect("/dev/full");
+    Command::new(env!("CARGO_BIN_EXE_vtinv"))
+        .args(args)
+        .stdout(Stdio::from(full))
+        .output()
+        .expect("run vtinv")
+}
+
+/// Exit code 2 (not clap's, not a panic's 101) with `needle` in the error message.
+fn assert_clean_error(o: &Output, needle: &str) {
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "stderr: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(stderr.contains(needle), "expected {needle:?} in: {stderr}");
+}
+
+fn vowel_wav(dir: &Path) -> PathBuf {
+    let p = dir.join("a.wav");
+    write_wav_16bit(
+        &p,
+        &steady_vowel(&MALE_VOWELS[2].1, 120.0, 0.2, 16_000),
+        16_000,
+    )
+    .unwrap();
+    p
+}
+
+fn silent_wav(dir: &Path, seconds: f64) -> PathBuf {
+    let p = dir.join(format!("zeros_{seconds}.wav"));
+    write_wav_16bit(&p, &vec![0.0; (seconds * 16_000.0) as usize], 16_000).unwrap();
+    p
+}
+
+fn areas_csv(dir: &Path) -> PathBuf {
+    let p = dir.join("a.csv");
+    std::fs::write(&p, "length_cm,area_cm2\n8.5,1.0\n8.5,3.0\n").unwrap();
+    p
+}
+
+/// Every command refuses an output that is one of its inputs, and the input is unchanged.
+#[test]
+fn an_output_that_is_an_input_is_refused() {
+    let d = temp_dir("same-file");
+    let wav = vowel_wav(&d);
+    let areas = areas_csv(&d);
+    let cb = d.join("x.vtcb");
+    std::fs::write(&cb, b"not really a codebook").unwrap();
+    let (txy, est, speaker, seq) = (
+        d.join("ok.txy"),
+        d.join("e.json"),
+        d.join("s.json"),
+        d.join("q.toml"),
+    );
+    for p in [&txy, &est, &speaker, &seq] {
+        std::fs::write(p, b"input that must survive").unwrap();
+    }
+    // The same file spelt differently is still the same file.
+    let wav_dotted = d.join(".").join("a.wav");
+    let cases: Vec<(Vec<&str>, &Path)> = vec![
+        (vec!["formants", s(&wav), "--out", s(&wav)], &wav),
+        (vec!["formants", s(&wav), "--svg", s(&wav_dotted)], &wav),
+        (vec!["codebook", "plot", s(&cb), "--svg", s(&cb)], &cb),
+        (
+            vec![
+                "eval",
+                "--txy",
+                s(&txy),
+                "--estimate",
+                s(&est),
+                "--out",
+                s(&txy),
+            ],
+            &txy,
+        ),
+        (
+            vec!["simulate", "--speaker", s(&speaker), "--out", s(&speaker)],
+            &speaker,
+        ),
+        (vec!["articulate", s(&seq), "--svg", s(&seq)], &seq),
+        (vec!["tube", s(&areas), "--spectrum", s(&areas)], &areas),
+        (vec!["invert", s(&wav), "--out", s(&wav), "--quiet"], &wav),
+        (
+            vec!["invert", s(&wav), "--codebook", s(&cb), "--wav", s(&cb)],
+            &cb,
+        ),
+        (vec!["codebook", "merge", s(&cb), "--out", s(&cb)], &cb),
+        (
+            vec![
+                "codebook",
+                "build",
+                "--entries",
+                "4",
+                "--speaker",
+                s(&speaker),
+                "--out",
+                s(&speaker),
+            ],
+            &speaker,
+        ),
+    ];
+    for (args, input) in cases {
+        let before = std::fs::read(input).unwrap();
+        let o = vtinv(&args);
+        assert_clean_error(&o, "same file as the input");
+        assert_eq!(
+            std::fs::read(input).unwrap(),
+            before,
+            "{args:?} changed its input"
+        );
+    }
+    // Two outputs on one file, spelt differently.
+    let o = vtinv(&[
+        "formants",
+        s(&wav),
+        "--out",
+        s(&d.join("t.csv")),
+        "--svg",
+        s(&d.join(".").join("t.csv")),
+    ]);
+    assert_clean_error(&o, "given for two outputs");
+    assert!(!d.join("t.csv").exists());
+}
+
+/// A command that fails after staging its outputs leaves the files that existed before
+/// untouched (they were removed, or replaced, before the outputs were staged).
+#[test]
+fn a_failed_command_leaves_existing_files_untouched() {
+    let d = temp_dir("untouched");
+    let areas = areas_csv(&d);
+    let old = d.join("old.csv");
+    std::fs::write(&old, "{}\n").unwrap();
+    // stdout fails after --spectrum is ready.
+    let o = vtinv_stdout_full(&["tube", s(&areas), "--spectrum", s(&old)]);
+    assert_clean_error(&o, "<stdout>");
+    assert_eq!(std::fs::read_to_string(&old).unwrap(), "{}\n");
+    let fresh = d.join("fresh.csv");
+    let o = vtinv_stdout_full(&["tube", s(&areas), "--spectrum", s(&fresh)]);
+    assert_clean_error(&o, "<stdout>");
+    assert!(!fresh.exists(), "output of a failed command left behind");
+    let left: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "temporary files left: {left:?}");
+}
+
+/// A failed write to stdout is reported (exit 2), not a panic (exit 101), for every command
+/// that prints.
+#[test]
+fn a_failing_stdout_is_an_error_not_a_panic() {
+    let d = temp_dir("stdout");
+    let areas = areas_csv(&d);
+    let seq = d.join("q.toml");
+    std::fs::write(
+        &seq,
+        "[[target]]\ntime_ms = 0\nphone = \"a\"\n[[target]]\ntime_ms = 20\nphone = \"i\"\n",
+    )
+    .unwrap();
+    let zeros = silent_wav(&d, 0.2);
+    let cases: Vec<Vec<&str>> = vec![
+        vec!["tube", s(&areas)],
+        vec!["tube", s(&areas), "--json"],
+        vec!["simulate", "--duration", "0.004"],
+        vec!["articulate", s(&seq), "--frame-ms", "50"],
+        vec!["invert", s(&zeros), "--quiet", "--dynamic-iterations", "0"],
+        vec!["formants", s(&zeros)],
+    ];
+    for args in cases {
+        let o = vtinv_stdout_full(&args);
+        assert_clean_error(&o, "cannot write <stdout>");
+    }
+}
+
+/// `--threads` beyond the documented bound (or 0) is refused at once, for every command that
+/// takes it.
+#[test]
+fn absurd_thread_counts_are_refused() {
+    let d = temp_dir("threads");
+    let wav = vowel_wav(&d);
+    for n in ["0", "5000", "18446744073709551615"] {
+        for args in [
+            vec!["invert", s(&wav), "--quiet", "--threads", n],
+            vec!["eval", "--txy", s(&d.join("x.txy")), "--threads", n],
+            vec![
+                "codebook",
+                "build",
+                "--entries",
+                "4",
+                "--out",
+                s(&d.join("c.vtcb")),
+                "--threads",
+                n,
+            ],
+        ] {
+            let o = vtinv(&args);
+            assert_clean_error(&o, "--threads");
+        }
+    }
+    assert!(!d.join("c.vtcb").exists());
+}
+
+/// An all-zero recording long enough to analyse: the result is written with its note, the
+/// resynthesis and the point track are not (with a note on stderr), and the command succeeds;
+/// an existing file at --wav is left as it was.
+#[test]
+fn an_all_unvoiced_recording_writes_the_result_and_explains_the_rest() {
+    let d = temp_dir("unvoiced");
+    let zeros = silent_wav(&d, 0.2);
+    let (out, wav, txy) = (d.join("a.json"), d.join("r.wav"), d.join("r.txy"));
+    std::fs::write(&wav, b"older file").unwrap();
+    let o = vtinv(&[
+        "invert",
+        s(&zeros),
+        "--out",
+        s(&out),
+        "--wav",
+        s(&wav),
+        "--txy",
+        s(&txy),
+        "--quiet",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("no voiced frames"));
+    assert!(
+        stderr.contains("--txy") && stderr.contains("--wav") && stderr.contains("not written"),
+        "{stderr}"
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(r["summary"]["voiced_frames"], 0);
+    assert_eq!(std::fs::read(&wav).unwrap(), b"older file");
+    assert!(!txy.exists());
+}
+
+/// Audio without a single analysis frame is an error naming what is missing, for formants,
+/// invert and eval; no output is written.
+#[test]
+fn audio_shorter_than_one_frame_is_an_error() {
+    let d = temp_dir("short");
+    let out = d.join("o.csv");
+    let empty = silent_wav(&d, 0.0);
+    let one = d.join("one.wav");
+    write_wav_16bit(&one, &[0.1], 16_000).unwrap();
+    let cases = [
+        (empty.clone(), "no samples"),
+        (one, "shorter than one analysis frame"),
+        (silent_wav(&d, 0.01), "needs at least 50 ms"),
+        (silent_wav(&d, 0.03), "needs at least 50 ms"),
+    ];
+    for (wav, needle) in &cases {
+        let o = vtinv(&["formants", s(wav), "--out", s(&out)]);
+        assert_clean_error(&o, needle);
+        assert!(!out.exists());
+        let o = vtinv(&["invert", s(wav), "--out", s(&out), "--quiet"]);
+        assert_clean_error(&o, needle);
+        assert!(!out.exists());
+    }
+    let txy = d.join("t.txy");
+    let measured = vtinv::eval::Txy {
+        times_s: (0..20).map(|i| i as f64 * 0.006866).collect(),
+        frames: vec![[Some([-1.0, 0.5]); 8]; 20],
+    };
+    vtinv::eval::xrmb::write_txy(&txy, &measured).unwrap();
+    let o = vtinv(&["eval", "--txy", s(&txy), "--wav", s(&empty)]);
+    assert_clean_error(&o, "no samples");
+}
+
+/// `simulate` refuses steps that would never end, with the bound in the message (and a
+/// negative step reaches the range check instead of clap).
+#[test]
+fn simulate_refuses_an_endless_step_count() {
+    for (args, needle) in [
+        (
+            vec!["--step-ms", "1e-9", "--duration", "0.05"],
+            "--step-ms 1e-9",
+        ),
+        (vec!["--step-ms", "-1"], "--step-ms -1"),
+        (
+            vec!["--step-ms", "0.1", "--duration", "60"],
+            "more than 100000",
+        ),
+    ] {
+        let mut a = vec!["simulate"];
+        a.extend(args);
+        let o = vtinv(&a);
+        assert_clean_error(&o, needle);
+    }
+}
+
+/// Smaller holes: a target point with three numbers, a vowel table without rows, and an
+/// 8 kHz recording with the default ceiling (the message says what to pass).
+#[test]
+fn misleading_or_silent_inputs_are_explained() {
+    let speaker = vtinv::model::Speaker::default_male();
+    for bad in ["[1.0, 2.0, 3.0]", "[1.0]"] {
+        let text = format!("[[target]]\ntime_ms = 0\ntongue_tip_mm = {bad}\n");
+        let e = vtinv::control::TargetSequence::from_toml(&text, &speaker).unwrap_err();
+        assert!(e.to_string().contains("2 numbers"), "{bad}: {e}");
+    }
+    let d = temp_dir("misc");
+    let header_only = d.join("t.csv");
+    std::fs::write(&header_only, "source,vowel_ipa,f1_hz,f2_hz\n").unwrap();
+    let cb = Path::new(env!("CARGO_MANIFEST_DIR")).join("codebooks/default.vtcb");
+    let o = vtinv(&[
+        "codebook",
+        "info",
+        s(&cb),
+        "--json",
+        "--targets",
+        s(&header_only),
+    ]);
+    assert_clean_error(&o, "no vowel rows");
+    let narrow = d.join("8k.wav");
+    write_wav_16bit(
+        &narrow,
+        &steady_vowel(&MALE_VOWELS[2].1, 120.0, 0.2, 8_000),
+        8_000,
+    )
+    .unwrap();
+    let o = vtinv(&["invert", s(&narrow), "--quiet"]);
+    assert_clean_error(&o, "--max-formant 3600");
+}
