@@ -611,3 +611,37 @@ fn different_durations_warn_and_score_the_overlap() {
         assert!(rx.is_finite() && ry.is_finite());
     }
 }
+
+/// A folder where one task is silent: the other is scored, the silent one is listed as
+/// skipped with its reason (stderr, summary); a folder of silent tasks only is an error with
+/// one "invalid argument" prefix, not one per task.
+#[test]
+fn a_silent_task_is_skipped_not_fatal() {
+    let w = work_dir("silent");
+    let (mixed, silent_only) = (w.join("mixed"), w.join("silent_only"));
+    let src = fixture().dir.join("speaker");
+    for d in [&mixed, &silent_only] {
+        std::fs::create_dir_all(d).unwrap();
+        std::fs::copy(src.join("PAL.DAT"), d.join("PAL.DAT")).unwrap();
+        std::fs::copy(src.join("tp001.txy"), d.join("tp002.txy")).unwrap();
+        vtinv::acoustics::write_wav(&d.join("tp002.wav"), &vec![0.0; 22050 * 2 / 5], 22050)
+            .unwrap();
+    }
+    std::fs::copy(src.join("tp001.txy"), mixed.join("tp001.txy")).unwrap();
+    std::fs::copy(src.join("tp001.wav"), mixed.join("tp001.wav")).unwrap();
+    let csv = w.join("table.csv");
+    let (stdout, stderr) = run_ok(&["eval", "--dir", s(&mixed), "--out-csv", s(&csv), "--quiet"]);
+    assert!(stderr.contains("tp002 skipped"), "{stderr}");
+    assert!(stdout.contains("1 tasks") && stdout.contains("tp002") && stdout.contains("skipped"));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(
+        text.lines().skip(1).all(|l| l.starts_with("tp001,")),
+        "{text}"
+    );
+    assert!(text.lines().count() > 1, "{text}");
+    let o = vtinv(&["eval", "--dir", s(&silent_only), "--quiet"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("could be scored"), "{err}");
+    assert_eq!(err.matches("invalid argument").count(), 1, "{err}");
+}
