@@ -350,3 +350,31 @@ fn misleading_or_silent_inputs_are_explained() {
     let o = vtinv(&["invert", s(&narrow), "--quiet"]);
     assert_clean_error(&o, "--max-formant 3600");
 }
+
+/// A speaker without a tongue point the codebook needs is refused at load, before a build
+/// that would otherwise finish with no valid entry.
+#[test]
+fn a_speaker_without_a_required_point_is_refused() {
+    let d = temp_dir("speaker");
+    let mut v: serde_json::Value =
+        serde_json::from_str(vtinv::model::speaker::DEFAULT_SPEAKER_JSON).unwrap();
+    v["tongue"]["named_points"]
+        .as_object_mut()
+        .unwrap()
+        .remove("tongue_tip");
+    let spk = d.join("s.json");
+    std::fs::write(&spk, v.to_string()).unwrap();
+    let out = d.join("c.vtcb");
+    let o = vtinv(&[
+        "codebook",
+        "build",
+        "--entries",
+        "4",
+        "--speaker",
+        s(&spk),
+        "--out",
+        s(&out),
+    ]);
+    assert_clean_error(&o, "lacks 'tongue_tip'");
+    assert!(!out.exists());
+}

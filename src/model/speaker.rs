@@ -329,9 +329,64 @@ impl Speaker {
                 return err(format!("named point '{name}' is outside the mesh"));
             }
         }
+        // The control points, the codebook's T1-T4 and the evaluation read these; a speaker
+        // without one would build codebooks whose every entry is invalid.
+        for name in REQUIRED_TONGUE_POINTS {
+            if !t.named_points.contains_key(name) {
+                return err(format!(
+                    "tongue.named_points lacks '{name}' (needed: {})",
+                    REQUIRED_TONGUE_POINTS.join(", ")
+                ));
+            }
+        }
+        if self
+            .jaw
+            .molar
+            .iter()
+            .any(|v| !v.is_finite() || v.abs() > 50.0)
+        {
+            return err("jaw.molar has a non-finite or absurd coordinate (> 50 cm)".into());
+        }
+        if self
+            .walls
+            .glottis
+            .iter()
+            .any(|v| !v.is_finite() || v.abs() > 50.0)
+        {
+            return err("walls.glottis has a non-finite or absurd coordinate (> 50 cm)".into());
+        }
+        for (phone, target) in &self.phones {
+            // The same bounds as the coordinates of a target sequence (30 cm = 300 mm).
+            for (what, p) in [
+                ("tongue_tip", target.tongue_tip),
+                ("tongue_dorsum", target.tongue_dorsum),
+                ("jaw", target.jaw),
+            ] {
+                if let Some(p) = p {
+                    if p.iter().any(|v| !v.is_finite() || v.abs() >= 30.0) {
+                        return err(format!(
+                            "phones.{phone}.{what}: coordinates must be finite cm within 30 cm \
+                             of the incisor"
+                        ));
+                    }
+                }
+            }
+            if let Some(r) = target.lip_rounding {
+                if !(r.is_finite() && (0.0..=1.0).contains(&r)) {
+                    return err(format!(
+                        "phones.{phone}.lip_rounding {} must be in [0, 1]",
+                        crate::error::compact_number(r)
+                    ));
+                }
+            }
+        }
         Ok(())
     }
 }
+
+/// Tongue surface points every speaker must name (`tongue.named_points`).
+pub const REQUIRED_TONGUE_POINTS: [&str; 4] =
+    ["tongue_tip", "tongue_blade", "tongue_dorsum", "tongue_back"];
 
 /// FNV-1a 64-bit hash (stable across platforms and releases).
 pub fn fnv1a(bytes: &[u8]) -> u64 {
@@ -370,5 +425,46 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("weight"));
+    }
+
+    #[test]
+    fn absurd_phones_anatomy_and_missing_points_are_refused() {
+        let cases: [(&[&str], serde_json::Value, &str); 5] = [
+            (
+                &["phones", "u", "lip_rounding"],
+                serde_json::json!(1e300),
+                "lip_rounding",
+            ),
+            (
+                &["phones", "a", "tongue_tip"],
+                serde_json::json!([1e308, 0.0]),
+                "phones.a",
+            ),
+            (
+                &["jaw", "molar"],
+                serde_json::json!([1e308, 1e308]),
+                "jaw.molar",
+            ),
+            (
+                &["walls", "glottis"],
+                serde_json::json!([0.0, -1e9]),
+                "walls.glottis",
+            ),
+            (
+                &["tongue", "named_points"],
+                serde_json::json!({"tongue_blade": [3, 6]}),
+                "tongue_tip",
+            ),
+        ];
+        for (path, value, needle) in cases {
+            let mut v: serde_json::Value = serde_json::from_str(DEFAULT_SPEAKER_JSON).unwrap();
+            let mut at = &mut v;
+            for key in &path[..path.len() - 1] {
+                at = &mut at[*key];
+            }
+            at[path[path.len() - 1]] = value;
+            let e = Speaker::from_json(&v.to_string()).unwrap_err().to_string();
+            assert!(e.contains(needle), "{path:?}: {e}");
+        }
     }
 }
