@@ -378,3 +378,80 @@ fn a_speaker_without_a_required_point_is_refused() {
     assert_clean_error(&o, "lacks 'tongue_tip'");
     assert!(!out.exists());
 }
+
+/// A WAV from its chunks: `RIFF` header, then each `(id, body, pad)`; `pad` adds the pad
+/// byte RIFF requires after an odd-sized body.
+fn riff(chunks: &[(&[u8; 4], Vec<u8>, bool)]) -> Vec<u8> {
+    let mut body = b"WAVE".to_vec();
+    for (id, data, pad) in chunks {
+        body.extend_from_slice(*id);
+        body.extend_from_slice(&(data.len() as u32).to_le_bytes());
+        body.extend_from_slice(data);
+        if *pad && data.len() % 2 == 1 {
+            body.push(0);
+        }
+    }
+    let mut out = b"RIFF".to_vec();
+    out.extend_from_slice(&(body.len() as u32).to_le_bytes());
+    out.extend(body);
+    out
+}
+
+/// A PCM 16-bit mono 16 kHz `fmt ` body, `extra` bytes longer than the 16 needed.
+fn fmt_body(extra: usize) -> Vec<u8> {
+    let mut f = Vec::new();
+    f.extend_from_slice(&1u16.to_le_bytes());
+    f.extend_from_slice(&1u16.to_le_bytes());
+    f.extend_from_slice(&16000u32.to_le_bytes());
+    f.extend_from_slice(&32000u32.to_le_bytes());
+    f.extend_from_slice(&2u16.to_le_bytes());
+    f.extend_from_slice(&16u16.to_le_bytes());
+    f.resize(16 + extra, 0);
+    f
+}
+
+/// An oversized fmt chunk is called unsupported (not truncated), and an odd-sized chunk
+/// whose pad byte the writer left out is read, not reported as a chunk 'ata'.
+#[test]
+fn wav_chunk_layouts_get_accurate_messages() {
+    let d = temp_dir("wav-chunks");
+    let samples = vec![0u8; 2 * 1600];
+    let big = d.join("big_fmt.wav");
+    std::fs::write(
+        &big,
+        riff(&[
+            (b"fmt ", fmt_body(5000), true),
+            (b"data", samples.clone(), true),
+        ]),
+    )
+    .unwrap();
+    let e = vtinv::analysis::probe_wav(&big).unwrap_err().to_string();
+    assert!(
+        e.contains("larger than the 4096 bytes supported") && !e.contains("truncated"),
+        "{e}"
+    );
+    let unpadded = d.join("unpadded.wav");
+    std::fs::write(
+        &unpadded,
+        riff(&[
+            (b"fmt ", fmt_body(0), true),
+            (b"LIST", b"abc".to_vec(), false),
+            (b"data", samples.clone(), true),
+        ]),
+    )
+    .unwrap();
+    let info = vtinv::analysis::probe_wav(&unpadded).unwrap();
+    assert_eq!(info.frames, 1600);
+    // The same with its pad byte is read as before.
+    let padded = d.join("padded.wav");
+    std::fs::write(
+        &padded,
+        riff(&[
+            (b"fmt ", fmt_body(0), true),
+            (b"LIST", b"abc".to_vec(), true),
+            (b"data", samples, true),
+        ]),
+    )
+    .unwrap();
+    assert_eq!(vtinv::analysis::probe_wav(&padded).unwrap().frames, 1600);
+}

@@ -170,7 +170,15 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
                         format!("fmt chunk of {size} bytes (needs 16)"),
                     ));
                 }
-                if size > 4096 || body + size > len {
+                if size > 4096 && body + size <= len {
+                    return Err(AnalysisError::Unsupported {
+                        path: path.to_path_buf(),
+                        detail: format!(
+                            "fmt chunk of {size} bytes is larger than the 4096 bytes supported"
+                        ),
+                    });
+                }
+                if body + size > len {
                     return Err(AnalysisError::Truncated {
                         path: path.to_path_buf(),
                         detail: format!(
@@ -197,7 +205,7 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
                     tag = le16(&buf[24..26]);
                 }
                 fmt = Some((tag, channels, rate, align, bits));
-                pos = body + size + (size & 1);
+                pos = next_chunk(file, path, body, size, len)?;
             }
             b"data" => {
                 let Some((tag, channels, rate, align, bits)) = fmt else {
@@ -288,10 +296,36 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
                         ),
                     });
                 }
-                pos = next;
+                pos = next_chunk(file, path, body, size, len)?;
             }
         }
     }
+}
+
+/// Where the chunk after one of `size` bytes starting at `body` begins: after the pad byte
+/// RIFF requires for an odd size, unless the writer left it out (some do): then the chunk
+/// id is found one byte earlier, and reading it from the padded position would report a
+/// shifted id ('ata' for 'data').
+fn next_chunk(
+    file: &mut File,
+    path: &Path,
+    body: u64,
+    size: u64,
+    len: u64,
+) -> Result<u64, AnalysisError> {
+    let unpadded = body + size;
+    if size & 1 == 0 || unpadded + 4 > len {
+        return Ok(unpadded + (size & 1));
+    }
+    let mut b = [0u8; 4];
+    read_exact_at(file, path, unpadded, &mut b)?;
+    let is_id = |id: &[u8]| id.iter().all(|c| c.is_ascii_graphic() || *c == b' ');
+    // A pad byte is 0; a chunk id is four printable characters.
+    Ok(if b[0] != 0 && is_id(&b[0..4]) {
+        unpadded
+    } else {
+        unpadded + 1
+    })
 }
 
 /// The data chunk's bytes: read in blocks through a buffer.
