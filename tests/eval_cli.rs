@@ -645,3 +645,39 @@ fn a_silent_task_is_skipped_not_fatal() {
     assert!(err.contains("could be scored"), "{err}");
     assert_eq!(err.matches("invalid argument").count(), 1, "{err}");
 }
+
+/// A failed write to stdout (here `/dev/full`) is an error with exit code 2, not a panic, and
+/// the report staged for --out is not left behind.
+#[test]
+fn a_failing_stdout_is_an_error_and_leaves_no_report() {
+    let f = fixture();
+    let w = work_dir("stdout");
+    let est = w.join("truth.json");
+    std::fs::write(&est, &f.truth_json).unwrap();
+    let out = w.join("report.json");
+    let _ = std::fs::remove_file(&out);
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_vtinv"))
+        .args([
+            "eval",
+            "--txy",
+            s(&speaker_file("tp001.txy")),
+            "--estimate",
+            s(&est),
+            "--out",
+            s(&out),
+        ])
+        .stdout(std::process::Stdio::from(full))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("cannot write <stdout>") && !err.contains("panicked"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
