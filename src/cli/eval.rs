@@ -440,7 +440,7 @@ fn task_text(ev: &Evaluation) -> String {
     );
     match &ev.alignment {
         Some(a) => outln!(
-        text,
+            text,
             "  alignment (palate): scale {:.3}, rotation {:.2} deg, translation ({:.2}, {:.2}) mm, \
              palate residual rms {:.2} mm",
             a.scale, a.rotation_deg, a.translation_mm[0], a.translation_mm[1], a.fit.rms_residual_mm
