@@ -493,13 +493,13 @@ fn formants_near_a_known_tract_match_the_full_search() {
         let base = solver.formants(&af);
         // The tract itself: the search started at its own formants stays on them.
         let same = solver
-            .formants_near(&af, &base)
+            .formants_near(&af, base.frequencies())
             .expect("started at its own formants");
         assert_eq!(same.len(), base.len(), "{file} {v}");
         for amplitude in [0.01, 0.03, 0.06] {
             let p = perturbed(&af, &mut rng, amplitude);
             let full = solver.formants(&p);
-            let Some(near) = solver.formants_near(&p, &base) else {
+            let Some(near) = solver.formants_near(&p, base.frequencies()) else {
                 continue;
             };
             assert_eq!(near.len(), base.len(), "{file} {v}");
@@ -543,10 +543,10 @@ fn formants_near_a_distant_start_give_up_instead_of_a_wrong_formant() {
     // the way to a neighbouring start, so the search declines (the caller then runs the full
     // one) instead of following a root to the wrong formant.
     let start = solver.formants(a);
-    assert!(solver.formants_near(i, &start).is_none());
+    assert!(solver.formants_near(i, start.frequencies()).is_none());
     // A closed tract has no formants to follow.
     let mut closed: Vec<Section> = i.sections().to_vec();
     closed[5] = Section::new(closed[5].length_cm, 0.0);
     let closed = AreaFunction::new(closed).unwrap();
-    assert!(solver.formants_near(&closed, &start).is_none());
+    assert!(solver.formants_near(&closed, start.frequencies()).is_none());
 }

@@ -279,15 +279,6 @@ impl Formants {
     pub fn none() -> Formants {
         Formants::default()
     }
-    /// Formants from frequencies and bandwidths (Hz, lowest first; pairs beyond the shorter
-    /// slice or beyond the storage are left out).
-    pub fn from_slices(frequencies: &[f64], bandwidths: &[f64]) -> Formants {
-        let mut out = Formants::none();
-        for (&f, &b) in frequencies.iter().zip(bandwidths) {
-            out.push(f, b);
-        }
-        out
-    }
     pub fn frequencies(&self) -> &[f64] {
         &self.frequencies[..self.count]
     }
@@ -984,8 +975,8 @@ const NEAR_START_HZ: f64 = 10.0;
 const NEAR_STEPS: usize = 4;
 
 impl FormantSolver {
-    /// The formants of `af` by [`NEAR_STEPS`] Muller steps started at the frequencies of
-    /// `near`, the formants of a nearby tract (a small perturbation of it), without the coarse
+    /// The formants of `af` by [`NEAR_STEPS`] Muller steps started at `start_hz`, the formant
+    /// frequencies of a nearby tract (`af` a small perturbation of it), without the coarse
     /// grid scan of [`FormantSolver::formants`]: a fraction of its cost. Each root is followed
     /// from its own start, so a formant is never swapped for a neighbour, and the result is a
     /// smooth function of `af` (what finite differences need). `None` (use the full search)
@@ -993,15 +984,15 @@ impl FormantSolver {
     /// towards a neighbouring start or out of the formant range: then the perturbation was
     /// not small. The two searches agree to their convergence, a small fraction of a hertz
     /// for narrow resonances (`tests/acoustics_transfer.rs`).
-    pub fn formants_near(&mut self, af: &AreaFunction, near: &Formants) -> Option<Formants> {
+    pub fn formants_near(&mut self, af: &AreaFunction, start_hz: &[f64]) -> Option<Formants> {
         self.load(af);
-        let n = near.len();
+        let n = start_hz.len().min(MAX_FORMANTS);
         if self.closed || self.sections.is_empty() || n == 0 {
             return None;
         }
         let min_f = self.formant_settings.min_freq_hz;
         let max_f = self.formant_settings.max_freq_hz;
-        let start = near.frequencies();
+        let start = &start_hz[..n];
         // How far each root may move: half-way to its neighbours' starts (or the range ends).
         let mut reach = [0.0f64; MAX_FORMANTS];
         for k in 0..n {

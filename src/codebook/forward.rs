@@ -39,9 +39,7 @@
 
 use super::sampling::{SamplingSpec, SpeechCentres};
 use super::{fnv1a64, EntryData, EntryLayout, Flags, ForwardModel, N_FORMANTS};
-use crate::acoustics::{
-    area_function_of, FormantSettings, FormantSolver, Formants, TransferSettings,
-};
+use crate::acoustics::{area_function_of, FormantSettings, FormantSolver, TransferSettings};
 use crate::model::lips::lip_points;
 use crate::model::tract::{TractGrid, TractSettings};
 use crate::model::{
@@ -322,7 +320,7 @@ impl ModelForward {
             let solver = slot.as_mut()?;
             let f = match near {
                 None => solver.formants(af),
-                Some(near) => solver.formants_near(af, &Formants::from_slices(near, near))?,
+                Some(near) => solver.formants_near(af, near)?,
             };
             let (fr, bw) = (f.frequencies(), f.bandwidths());
             if fr.len() < N_FORMANTS {

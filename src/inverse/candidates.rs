@@ -240,7 +240,9 @@ fn jump_points(problem: &Problem<'_>, e: usize) -> JumpPoints {
 }
 
 /// The jump points of a frame's candidates, point-major (`x[k * n + i]`: point k of candidate
-/// i), so that the sums of [`CandidatePoints::squared_jumps`] run across candidates in SIMD lanes.
+/// i), so that [`CandidatePoints::squared_jumps`] is one pass per point over contiguous arrays
+/// (on arctic_a0007 the path search did a third fewer instructions than with one candidate's
+/// points at a time).
 struct CandidatePoints {
     x: Vec<f32>,
     y: Vec<f32>,

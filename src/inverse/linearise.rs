@@ -9,7 +9,8 @@
 //! tube directly, and that enters the same difference). The formants of both sides are
 //! followed from the equilibrium's by a few Muller steps
 //! ([`crate::acoustics::FormantSolver::formants_near`]) instead of the full grid search: on
-//! arctic_a0007 that is 28 % of the linearisation's instructions saved (callgrind), and the
+//! a 1.2 s excerpt of arctic_a0007 that saved 28 % of the linearisation's instructions
+//! (callgrind), and the
 //! difference is of a smooth map (the grid search's starting triple jumps when a peak crosses
 //! a grid point).
 //!
