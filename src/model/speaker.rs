@@ -201,6 +201,10 @@ impl Speaker {
     }
 
     fn validate(&self) -> Result<(), ModelError> {
+        // No anatomy coordinate is half a metre from the origin: such a value is a unit or
+        // typing error.
+        const MAX_COORDINATE_CM: f64 = 50.0;
+        let absurd_coordinate = |v: &f64| !v.is_finite() || v.abs() > MAX_COORDINATE_CM;
         let err = |m: String| Err(ModelError::Speaker(m));
         let t = &self.tongue;
         if t.ray_angles_deg.len() != super::mesh::RAYS {
@@ -243,13 +247,9 @@ impl Speaker {
             if line.len() < 3 {
                 return err(format!("{name} needs at least 3 points"));
             }
-            if line
-                .iter()
-                .flatten()
-                .any(|v| !v.is_finite() || v.abs() > 50.0)
-            {
+            if line.iter().flatten().any(absurd_coordinate) {
                 return err(format!(
-                    "{name} has a non-finite or absurd coordinate (> 50 cm)"
+                    "{name} has a non-finite or absurd coordinate (> {MAX_COORDINATE_CM} cm)"
                 ));
             }
         }
@@ -270,7 +270,7 @@ impl Speaker {
             .chain(self.hyoid.points.values())
             .chain(self.fixed_points.values());
         for p in paired {
-            if p.iter().any(|v| !v.is_finite() || v.abs() > 50.0) || p[2] < 0.0 {
+            if p.iter().any(absurd_coordinate) || p[2] < 0.0 {
                 return err(
                     "jaw, hyoid and fixed points need finite coordinates with z >= 0 (left side)"
                         .into(),
@@ -339,21 +339,15 @@ impl Speaker {
                 ));
             }
         }
-        if self
-            .jaw
-            .molar
-            .iter()
-            .any(|v| !v.is_finite() || v.abs() > 50.0)
-        {
-            return err("jaw.molar has a non-finite or absurd coordinate (> 50 cm)".into());
-        }
-        if self
-            .walls
-            .glottis
-            .iter()
-            .any(|v| !v.is_finite() || v.abs() > 50.0)
-        {
-            return err("walls.glottis has a non-finite or absurd coordinate (> 50 cm)".into());
+        for (name, p) in [
+            ("jaw.molar", &self.jaw.molar[..]),
+            ("walls.glottis", &self.walls.glottis[..]),
+        ] {
+            if p.iter().any(absurd_coordinate) {
+                return err(format!(
+                    "{name} has a non-finite or absurd coordinate (> {MAX_COORDINATE_CM} cm)"
+                ));
+            }
         }
         for (phone, target) in &self.phones {
             // The same bounds as the coordinates of a target sequence (30 cm = 300 mm).
