@@ -11,8 +11,12 @@
 //! - [`control`]: target-based control (muscle workspaces, stepwise controller, target
 //!   sequences).
 //! - [`acoustics`]: area function, transmission-line transfer function, formants, synthesis.
-//! - [`analysis`]: reading WAV recordings, formant (Burg LPC) and F0 tracks.
+//! - [`analysis`]: reading WAV recordings, formant tracks (energy-weighted LPC with a
+//!   closed-phase covariance refit on voiced frames, Burg elsewhere) and F0.
 //! - [`codebook`]: muscle-activation patterns (MAPs) with their formants, stored and searched.
+//! - [`inverse`]: from formant tracks to muscle activations, shapes and target sequences
+//!   (codebook candidates, a smooth path, Gauss-Newton refinement by QPs, dynamic
+//!   re-simulation).
 //! - [`eval`]: X-ray microbeam (XRMB) readers, speaker alignment and scoring.
 //!
 //! ## Units (one convention inside)

@@ -3,12 +3,22 @@
 //! pattern and aims at the targets; a run through a target whose feed-forward is a static
 //! MAP, with the targets at that MAP's equilibrium, settles on that equilibrium (at a low
 //! proportional gain, see `FEEDFORWARD_GAIN`).
+//!
+//! Targets with a warm start (`TimedTarget::warm_start`, the inversion's static shape at the
+//! target instant): the hold's static solves start there, which changes their path, not the
+//! run.
 
+use std::sync::Arc;
 use vtinv::control::{
     articulate, ControlPoint, ControllerSettings, MuscleWorkspace, PhoneTarget, TargetSequence,
     TimedTarget,
 };
-use vtinv::model::{static_equilibrium, Model, Speaker, StaticSettings};
+use vtinv::model::{static_equilibrium, Model, Speaker, StaticSettings, V3};
+
+/// Largest difference (cm) between runs whose holds started from different shapes: the
+/// static solver's update tolerance is 1e-5 cm, so the holds agree far below the 1 mm the
+/// controller aims at (measured in session 10 on arctic_a0007's re-simulation: 0.24 um).
+const WARM_START_AGREEMENT_CM: f64 = 1e-4;
 
 /// Distance (cm) the run may be from the feed-forward pattern's static control points once
 /// settled: 1 mm, the controller's accuracy goal (issue 5).
@@ -26,9 +36,21 @@ fn sequence(target: PhoneTarget, feedforward: Option<Vec<f64>>) -> TargetSequenc
             label: "posture".into(),
             target,
             feedforward,
+            warm_start: None,
         }],
         hold_s: 1.0,
     }
+}
+
+/// The model, its workspace and a dorsum target (for the refusal tests).
+fn dorsum_target() -> (Model, Arc<MuscleWorkspace>, PhoneTarget) {
+    let model = Model::new(&Speaker::default_male()).unwrap();
+    let ws = MuscleWorkspace::for_model(&model).unwrap();
+    let target = PhoneTarget {
+        tongue_dorsum: Some([-5.0, 0.5]),
+        ..PhoneTarget::default()
+    };
+    (model, ws, target)
 }
 
 #[test]
@@ -95,13 +117,7 @@ fn a_feedforward_target_settles_on_its_static_equilibrium() {
 
 #[test]
 fn a_feedforward_of_the_wrong_size_or_range_is_refused() {
-    let speaker = Speaker::default_male();
-    let model = Model::new(&speaker).unwrap();
-    let ws = MuscleWorkspace::for_model(&model).unwrap();
-    let target = PhoneTarget {
-        tongue_dorsum: Some([-5.0, 0.5]),
-        ..PhoneTarget::default()
-    };
+    let (model, ws, target) = dorsum_target();
     let n = model.muscle_names().len();
     for bad in [vec![0.0; n - 1], vec![1.5; n], vec![f64::NAN; n]] {
         let err = articulate(
@@ -113,5 +129,59 @@ fn a_feedforward_of_the_wrong_size_or_range_is_refused() {
         )
         .unwrap_err();
         assert!(err.to_string().contains("feed-forward"), "{err}");
+    }
+}
+
+#[test]
+fn a_warm_started_hold_gives_the_same_run() {
+    let speaker = Speaker::default_male();
+    let model = Model::new(&speaker).unwrap();
+    let ws = MuscleWorkspace::for_model(&model).unwrap();
+    // A nearby posture to start from: the static equilibrium of a dorsum-raising MAP.
+    let map = model
+        .map_from_pairs(&[("GGp".to_string(), 0.5), ("SG".to_string(), 0.2)])
+        .unwrap();
+    let near = static_equilibrium(&model, &map, None, &StaticSettings::default()).unwrap();
+    let target = PhoneTarget {
+        tongue_dorsum: Some([-5.0, 0.6]),
+        jaw: Some(ControlPoint::Jaw.position(&model, &model.body.rest)),
+        ..PhoneTarget::default()
+    };
+    let run = |warm: Option<Vec<V3>>| {
+        let mut seq = sequence(target.clone(), None);
+        seq.targets[0].warm_start = warm.map(Arc::new);
+        articulate(&model, &ws, &seq, ControllerSettings::default(), 25).unwrap()
+    };
+    let cold = run(None);
+    let warm = run(Some(near.positions.clone()));
+    assert_eq!(cold.len(), warm.len());
+    let mut largest: f64 = 0.0;
+    for (a, b) in cold.iter().zip(&warm) {
+        for c in ControlPoint::ALL {
+            let (p, q) = (
+                c.position(&model, &a.positions),
+                c.position(&model, &b.positions),
+            );
+            largest = largest.max(((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt());
+        }
+    }
+    println!(
+        "cold vs warm-started hold: runs differ by {:.2e} cm at most",
+        largest
+    );
+    assert!(largest <= WARM_START_AGREEMENT_CM, "{largest:e} cm");
+}
+
+#[test]
+fn a_warm_start_of_the_wrong_size_or_not_finite_is_refused() {
+    let (model, ws, target) = dorsum_target();
+    let n = model.body.rest.len();
+    let mut nan = model.body.rest.clone();
+    nan[3].y = f64::NAN;
+    for bad in [vec![V3::zeros(); n - 1], nan] {
+        let mut seq = sequence(target.clone(), None);
+        seq.targets[0].warm_start = Some(Arc::new(bad));
+        let err = articulate(&model, &ws, &seq, ControllerSettings::default(), 10).unwrap_err();
+        assert!(err.to_string().contains("warm-start"), "{err}");
     }
 }

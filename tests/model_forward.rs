@@ -14,6 +14,12 @@ const MIN_DISPLACEMENT_CM: f64 = 0.2;
 const VOLUME_TOLERANCE: f64 = 0.02;
 const CONDYLE_TOLERANCE_CM: f64 = 0.01;
 const PENETRATION_TOLERANCE_CM: f64 = 0.05;
+/// Fraction of the peak displacement (of the energy) left 3 s after a push is released.
+const RELEASE_DISPLACEMENT_LEFT: f64 = 0.15;
+const RELEASE_ENERGY_LEFT: f64 = 0.02;
+/// The static solve of the zero MAP from the released shape lands this close to the rest
+/// shape (cm): the solver's update tolerance is 1e-5 cm (measured 1.2e-10 cm, session 10).
+const SETTLE_OFF_REST_CM: f64 = 3e-5;
 
 fn model() -> Model {
     Model::default_male()
@@ -173,13 +179,17 @@ fn released_model_returns_to_rest_and_energy_decays() {
     }
     let left = dist(sim.positions());
     println!("peak displacement {peak:.3} cm, after 3 s {left:.4} cm; energy {e_peak:.3e} -> {energy:.3e}");
-    // The tissue relaxes with its viscosity/stiffness time (about 1.1 s, Table 1): after 3 s
-    // about a third of the displacement is left and falling.
+    // The tissue relaxes with its viscosity/stiffness time (about 1.1 s, Table 1): a single
+    // mode would leave exp(-3 / 1.1) = 6.5 % of the displacement after 3 s; measured 8.3 %
+    // (session 10), energy 0.4 % of the peak.
     assert!(
-        left < 0.4 * peak,
+        left < RELEASE_DISPLACEMENT_LEFT * peak,
         "did not return towards rest: {left} of {peak}"
     );
-    assert!(energy < 0.2 * e_peak);
+    assert!(
+        energy < RELEASE_ENERGY_LEFT * e_peak,
+        "energy {energy} of {e_peak} left"
+    );
     // The rest shape is the equilibrium it returns to: the static solve from here lands on it.
     let settled =
         vtinv::model::static_equilibrium(&m, &rest, Some(sim.positions()), &Default::default())
@@ -190,7 +200,7 @@ fn released_model_returns_to_rest_and_energy_decays() {
         settled.status, settled.iterations
     );
     assert!(
-        off < 1e-3,
+        off < SETTLE_OFF_REST_CM,
         "static equilibrium of the zero MAP is {off} cm from the rest shape"
     );
 }

@@ -19,7 +19,8 @@
 //! 4600 Hz chosen, before the closed-phase refit). The default order 11
 //! ([`super::FormantSettings::extra_lpc_order`]) removes most of that bias at 5000 Hz already. It is not the default because the inversion's shape error does
 //! not follow: on the round trip's held-out sequences it lowered one (a-i-a 3.7 -> 3.1 mm) and
-//! raised the other (e-o 4.8 -> 5.0 mm) while the formant fit improved on both (README).
+//! raised the other (e-o 4.8 -> 5.0 mm) while the formant fit improved on both (session 4's
+//! inversion; not re-measured since).
 
 use super::{AnalysisError, AnalysisSettings, Track};
 

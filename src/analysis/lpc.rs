@@ -1,4 +1,5 @@
-//! Burg LPC and polynomial roots: one analysis frame to formant candidates.
+//! Linear prediction (Burg; energy-weighted and masked covariance fits) and polynomial
+//! roots: one analysis frame to formant candidates.
 //!
 //! Conventions: the predictor polynomial is `A(z) = 1 + a1 z^-1 + ... + ap z^-p`; a pole
 //! `z = r e^{iθ}` at analysis rate `fs` gives frequency `θ fs / 2π` and -3 dB bandwidth

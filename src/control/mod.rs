@@ -408,7 +408,16 @@ fn run_controlled(
     let mut rounding = 0.0;
     let step_time = |k: usize| k as f64 * settings.step_s;
     let n_muscles = model.muscle_names().len();
+    let n_nodes = model.body.rest.len();
     for (i, tt) in sequence.targets.iter().enumerate() {
+        if let Some(w) = &tt.warm_start {
+            if w.len() != n_nodes || w.iter().any(|p| !p.iter().all(|v| v.is_finite())) {
+                return Err(ControlError::Sequence(format!(
+                    "target {}: the warm-start shape needs {n_nodes} finite node positions",
+                    i + 1
+                )));
+            }
+        }
         if let Some(ff) = &tt.feedforward {
             if ff.len() != n_muscles || ff.iter().any(|a| !(0.0..=1.0).contains(a)) {
                 return Err(ControlError::Sequence(format!(
@@ -418,13 +427,15 @@ fn run_controlled(
             }
         }
     }
-    // A hold per distinct (targets, rounding, explicit feed-forward target).
-    type HoldKey = (Vec<Option<[f64; 2]>>, f64, Option<usize>);
+    // A hold per distinct (targets, rounding, explicit feed-forward target, target with a
+    // warm start).
+    type HoldKey = (Vec<Option<[f64; 2]>>, f64, Option<usize>, Option<usize>);
     let key_at = |t: f64| -> HoldKey {
         (
             sequence.targets_at(t, &workspace.points),
             sequence.rounding_at(t),
             sequence.feedforward_at(t),
+            sequence.warm_start_at(t),
         )
     };
     let mut keys: Vec<HoldKey> = Vec::new();
@@ -441,7 +452,7 @@ fn run_controlled(
     let claimed: Vec<AtomicBool> = keys.iter().map(|_| AtomicBool::new(false)).collect();
     let solve = |i: usize| {
         if !claimed[i].swap(true, Ordering::AcqRel) {
-            let (targets, r, explicit) = &keys[i];
+            let (targets, r, explicit, warm) = &keys[i];
             let hold = match explicit.and_then(|j| sequence.targets[j].feedforward.as_ref()) {
                 // The given pattern is the hold; the targets are its reached points.
                 Some(ff) => Ok(Hold {
@@ -458,7 +469,15 @@ fn run_controlled(
                     if let Some(oo) = lip_muscle {
                         base[oo] = r.clamp(0.0, 1.0);
                     }
-                    hold_activation(model, workspace, targets, &base, None, &settings.hold)
+                    let warm = warm.and_then(|j| sequence.targets[j].warm_start.as_deref());
+                    hold_activation(
+                        model,
+                        workspace,
+                        targets,
+                        &base,
+                        warm.map(|w| w.as_slice()),
+                        &settings.hold,
+                    )
                 }
             };
             *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(hold);

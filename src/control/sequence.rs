@@ -55,6 +55,12 @@ pub struct TimedTarget {
     /// sequence read from TOML): the hold is solved ([`super::hold_activation`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub feedforward: Option<Vec<f64>>,
+    /// A shape near the hold's equilibrium (node positions, cm) for its static solves to
+    /// start from: the inversion's static shape at the target instant. It shortens the
+    /// first solve (from the rest shape it is the longest of the hold's); the hold is the
+    /// same to the solver's tolerance. `None`: start from rest.
+    #[serde(skip)]
+    pub warm_start: Option<std::sync::Arc<Vec<crate::model::V3>>>,
 }
 
 /// A validated target sequence.
@@ -193,6 +199,7 @@ impl TargetSequence {
                 label: t.phone.clone().unwrap_or_else(|| "point".into()),
                 target,
                 feedforward: None,
+                warm_start: None,
             });
         }
         Ok(TargetSequence {
@@ -238,14 +245,25 @@ impl TargetSequence {
     /// The index of the target in force at time t (the latest at or before t; before the
     /// first, the first) when it carries an explicit feed-forward activation.
     pub fn feedforward_at(&self, t: f64) -> Option<usize> {
-        let k = self
-            .targets
+        let k = self.in_force_at(t);
+        self.targets.get(k)?.feedforward.as_ref().map(|_| k)
+    }
+
+    /// The index of the target in force at time t (as [`Self::feedforward_at`]) when it
+    /// carries a warm start for its hold.
+    pub fn warm_start_at(&self, t: f64) -> Option<usize> {
+        let k = self.in_force_at(t);
+        self.targets.get(k)?.warm_start.as_ref().map(|_| k)
+    }
+
+    /// The index of the latest target at or before t (before the first, the first).
+    fn in_force_at(&self, t: f64) -> usize {
+        self.targets
             .iter()
             .take_while(|tt| tt.time_s <= t + 1e-12)
             .count()
             .max(1)
-            - 1;
-        self.targets.get(k)?.feedforward.as_ref().map(|_| k)
+            - 1
     }
 
     /// The target of each control point at time t (the latest target at or before t that

@@ -22,6 +22,7 @@ use super::{InverseError, InversionSettings, Problem, Progress};
 use crate::acoustics::area_function_of;
 use crate::analysis::Track;
 use rayon::prelude::*;
+use std::sync::Arc;
 
 use crate::control::{
     articulate_at, ArticulationFrame, ControlPoint, ControllerSettings, MuscleWorkspace,
@@ -59,6 +60,8 @@ struct Instant {
     rounding: f64,
     /// The static MAP at the instant (the feed-forward of its target).
     map: Vec<f64>,
+    /// The static shape at the instant (where its hold's static solves start).
+    shape: Arc<Vec<V3>>,
 }
 
 fn instants(
@@ -81,6 +84,7 @@ fn instants(
         }),
         rounding: oo.map_or(0.0, |i| r.map[i]),
         map: r.map.clone(),
+        shape: Arc::new(r.positions.clone()),
     };
     // Runs of consecutive refined frames.
     let mut runs: Vec<Vec<usize>> = Vec::new();
@@ -166,6 +170,7 @@ fn sequence_of(
                 lip_rounding: Some(ins.rounding),
             },
             feedforward: feedforward.then(|| ins.map.clone()),
+            warm_start: Some(ins.shape.clone()),
         });
     }
     let last = seq.last().map_or(0.0, |s| s.time_s);

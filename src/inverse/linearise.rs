@@ -1,10 +1,8 @@
 //! Sensitivity of the formants to the muscle activations at a static equilibrium.
 //!
-//! At an equilibrium the nodal force vanishes, `f(q, a) = 0` (reduced coordinates `q`,
-//! activations `a`). Differentiating, `K dq/da = df/da` with `K = -df/dq` the static tangent
-//! the Newton solver factorises. So one sparse Cholesky of `K` and one back-substitution per
-//! muscle give the shape's sensitivity `dq/da_j` (implicit differentiation; no re-solve of
-//! the equilibrium). The formants' sensitivity then follows by central differences of the
+//! The shape's sensitivity `dx/da_j` comes from implicit differentiation of the equilibrium
+//! (one sparse Cholesky of the static tangent and one back-substitution per muscle;
+//! [`crate::model::sensitivity`]), with no re-solve of the equilibrium. The formants' sensitivity then follows by central differences of the
 //! cheap area-function → formant map along `dq/da_j` (the OO activation also drives the lip
 //! tube directly, and that enters the same difference). The formants of both sides are
 //! followed from the equilibrium's by a few Muller steps
@@ -19,8 +17,7 @@
 
 use crate::acoustics::{area_function_of, AreaFunction};
 use crate::codebook::{ModelForward, N_FORMANTS};
-use crate::model::assembly::{MatrixValues, SpdSolver};
-use crate::model::forces::{MatrixCoefficients, Tangent};
+use crate::model::sensitivity::{EquilibriumSensitivity, SensitivityWorkspace};
 use crate::model::V3;
 
 use super::InverseError;
@@ -30,27 +27,13 @@ pub const SHAPE_STEP: f64 = 0.02;
 
 /// Reusable buffers of [`Linearisation::compute`] for one model (one per thread).
 pub struct LinearisationWorkspace {
-    matrix: MatrixValues,
-    solver: SpdSolver,
-    maxwell: Vec<f64>,
-    lengths: Vec<f64>,
-    reduced: Vec<f64>,
-    reduced_plus: Vec<f64>,
+    sensitivity: SensitivityWorkspace,
 }
 
 impl LinearisationWorkspace {
     pub fn new(forward: &ModelForward) -> Self {
-        let model = &forward.model;
-        let sys = &model.system;
-        let nf = model.body.fibres.len();
-        let nr = 3 * sys.dofs.n_reduced();
         LinearisationWorkspace {
-            matrix: MatrixValues::zeros(&sys.pattern),
-            solver: sys.solver(Tangent::Full),
-            maxwell: vec![0.0; nf],
-            lengths: vec![0.0; nf],
-            reduced: vec![0.0; nr],
-            reduced_plus: vec![0.0; nr],
+            sensitivity: SensitivityWorkspace::new(&forward.model),
         }
     }
 }
@@ -136,50 +119,11 @@ impl Linearisation {
             return Err(InverseError::Settings(format!("difference step {step}")));
         }
         let model = &forward.model;
-        let body = &model.body;
-        let sys = &model.system;
         let tau = forward.static_settings().regularisation_s;
-        let coeffs = MatrixCoefficients {
-            mass: 1.0 / (tau * tau),
-            damping: 0.0,
-            stiffness: 1.0,
-            exact_geometric: true,
-        };
-        // Equilibria are symmetric: one element of each mirror pair, in reduced coordinates.
-        sys.evaluate_reduced(
-            body,
-            x,
-            None,
-            map,
-            None,
-            &mut ws.maxwell,
-            &mut ws.lengths,
-            &mut ws.reduced,
-            Some((&mut ws.matrix, coeffs)),
-            Tangent::Full,
-        );
-        if ws.solver.factorize(&ws.matrix).is_err() {
-            // Same fallback as the static solver: the clipped, semi-definite tangent.
-            let clipped = MatrixCoefficients {
-                exact_geometric: false,
-                ..coeffs
-            };
-            sys.evaluate_reduced(
-                body,
-                x,
-                None,
-                map,
-                None,
-                &mut ws.maxwell,
-                &mut ws.lengths,
-                &mut ws.reduced,
-                Some((&mut ws.matrix, clipped)),
-                Tangent::Full,
-            );
-            ws.solver.factorize(&ws.matrix).map_err(|_| {
-                InverseError::Linearisation("the static tangent is not definite".into())
-            })?;
-        }
+        let mut sensitivity =
+            EquilibriumSensitivity::factorise(model, &mut ws.sensitivity, x, map, tau).map_err(
+                |_| InverseError::Linearisation("the static tangent is not definite".into()),
+            )?;
         let base_af = area_at(forward, x, map)?;
         let formants = formants_of(forward, &base_af)?;
         let mut d_formants = Vec::with_capacity(muscles.len());
@@ -189,12 +133,8 @@ impl Linearisation {
         let mut x_minus = x.to_vec();
         let mut dx = vec![V3::zeros(); x.len()];
         for &j in muscles {
-            // The active force is linear in the activation: the force of a unit activation
-            // of muscle j is the right-hand side of the sensitivity dK dx = df/da_j.
-            sys.unit_active_force_reduced(body, x, j, &mut ws.reduced_plus);
+            sensitivity.of_muscle(model, x, j, &mut dx);
             perturbed.copy_from_slice(map);
-            ws.solver.solve_in_place(&mut ws.reduced_plus);
-            sys.dofs.expand(&ws.reduced_plus, &mut dx);
             // Central difference of area function -> formants along the sensitivity. Near a
             // bound the activation is clamped; the difference is one-sided there.
             let hi = (map[j] + step).min(1.0);

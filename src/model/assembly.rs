@@ -3,9 +3,10 @@
 //! The model is symmetric about the midsagittal plane (the paper's assumption: left and right
 //! sides are copies), so its motion is computed in *reduced* coordinates: the midsagittal
 //! nodes (x, y; z pinned at 0) and the left-side nodes (x, y, z); a right-side node is the
-//! mirror (x, y, -z) of its left partner. Forces and stiffness are evaluated on the full
-//! network and projected with P^T, where X = P q; the reduced system is the full one
-//! restricted to symmetric states, exactly. It has 162 nodes x 3 = 486 unknowns instead of
+//! mirror (x, y, -z) of its left partner. The reduced system is the full one, X = P q,
+//! projected with P^T and restricted to symmetric states, exactly; by default its forces and
+//! stiffness are evaluated on one element of each mirror pair straight into reduced
+//! coordinates (half the work; tested equal to the full network projected). It has 162 nodes x 3 = 486 unknowns instead of
 //! 741, which makes the factorisation about three times cheaper.
 //!
 //! Matrices are stored in full (both triangles) compressed sparse columns over reduced

@@ -25,6 +25,7 @@ pub mod volume;
 pub mod lips;
 pub mod render;
 pub mod rigid;
+pub mod sensitivity;
 mod simulate;
 mod statics;
 pub mod tract;
@@ -50,6 +51,8 @@ pub enum ModelError {
     ActivationOutOfRange { muscle: String, value: f64 },
     #[error("the simulation diverged at t = {time_s:.4} s ({reason})")]
     Diverged { time_s: f64, reason: String },
+    #[error("the static tangent is not positive definite at this shape")]
+    IndefiniteTangent,
 }
 
 /// A built model: the network of a speaker plus its assembled-system topology. Cheap to

@@ -4,9 +4,12 @@
 //! a = (2X - 5X_n + 4X_{n-1} - X_{n-2}) / h^2 and v = (11X - 18X_n + 9X_{n-1} - 2X_{n-2}) / (6h),
 //! the equation of motion at t + h, M a + B v + K X = F, multiplied by h^2 is exactly Eq. 7.
 //! The links are nonlinear (their direction cosines change, Eq. 8), so each step runs Newton
-//! iterations from the third-order predictor 3X_n - 3X_{n-1} + X_{n-2}: each iteration
-//! assembles (2M + 11hB/6 + h^2 K) at the current iterate and solves it with the sparse
-//! Cholesky whose symbolic part was computed once.
+//! iterations from the third-order predictor 3X_n - 3X_{n-1} + X_{n-2} on the matrix
+//! (2M + 11hB/6 + h^2 K), factorised by the sparse Cholesky whose symbolic part was computed
+//! once. By default that is a modified Newton method: the factorisation (of the tissue-only
+//! tangent, co-rotated with the jaw and hyoid) is reused across iterations and steps while
+//! the iteration contracts (see [`SimulatorSettings`]); the reference solver refactorises
+//! the full tangent every iteration (tests compare the two).
 
 use super::assembly::{MatrixValues, SpdSolver};
 use super::forces::{MatrixCoefficients, MaxwellStep, Tangent};

@@ -219,6 +219,24 @@ fn rotation_correction(q: &[f64], trial: &mut [f64], group: &[usize], fit: usize
     }
 }
 
+/// The static Newton matrix K + M / tau^2 (tau: [`StaticSettings::regularisation_s`]): with
+/// the exact geometric stiffness, and with it clipped to the positive semi-definite part
+/// (the fallback where the exact one is not definite).
+pub(crate) fn static_matrix_coefficients(regularisation_s: f64) -> [MatrixCoefficients; 2] {
+    let tau = regularisation_s;
+    let exact = MatrixCoefficients {
+        mass: 1.0 / (tau * tau),
+        damping: 0.0,
+        stiffness: 1.0,
+        exact_geometric: true,
+    };
+    let clipped = MatrixCoefficients {
+        exact_geometric: false,
+        ..exact
+    };
+    [exact, clipped]
+}
+
 fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
@@ -254,17 +272,7 @@ pub fn static_equilibrium(
     let mut rhs = vec![0.0; nr];
     let mut matrix = MatrixValues::zeros(&sys.pattern);
     let mut solver = take_solver(&model.system);
-    let tau = settings.regularisation_s;
-    let coeffs = MatrixCoefficients {
-        mass: 1.0 / (tau * tau),
-        damping: 0.0,
-        stiffness: 1.0,
-        exact_geometric: true,
-    };
-    let clipped = MatrixCoefficients {
-        exact_geometric: false,
-        ..coeffs
-    };
+    let [coeffs, clipped] = static_matrix_coefficients(settings.regularisation_s);
     let mut status = StaticStatus::MaxIterations;
     let mut iterations = 0;
     let mut contacts = 0;
