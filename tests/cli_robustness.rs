@@ -226,6 +226,9 @@ fn absurd_thread_counts_are_refused() {
         }
     }
     assert!(!d.join("c.vtcb").exists());
+    // The documented bound itself is accepted.
+    let o = vtinv(&["invert", s(&wav), "--quiet", "--threads", "256"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 /// An all-zero recording long enough to analyse: the result is written with its note, the
@@ -352,7 +355,8 @@ fn misleading_or_silent_inputs_are_explained() {
 }
 
 /// A speaker without a tongue point the codebook needs is refused at load, before a build
-/// that would otherwise finish with no valid entry.
+/// that would otherwise finish with no valid entry (and by `invert`, which builds the same
+/// forward model).
 #[test]
 fn a_speaker_without_a_required_point_is_refused() {
     let d = temp_dir("speaker");
@@ -377,6 +381,17 @@ fn a_speaker_without_a_required_point_is_refused() {
     ]);
     assert_clean_error(&o, "lacks 'tongue_tip'");
     assert!(!out.exists());
+    let result = d.join("r.json");
+    let o = vtinv(&[
+        "invert",
+        s(&vowel_wav(&d)),
+        "--speaker",
+        s(&spk),
+        "--out",
+        s(&result),
+    ]);
+    assert_clean_error(&o, "lacks 'tongue_tip'");
+    assert!(!result.exists());
 }
 
 /// A WAV from its chunks: `RIFF` header, then each `(id, body, pad)`; `pad` adds the pad

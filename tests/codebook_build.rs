@@ -1,5 +1,8 @@
 //! Codebook build driver: determinism across shards and thread counts, resume.
 
+mod common;
+
+use common::in_pool;
 use std::path::{Path, PathBuf};
 use vtinv::codebook::toy::ToyModel;
 use vtinv::codebook::{
@@ -26,14 +29,6 @@ fn spec(model: &ToyModel) -> SamplingSpec {
         radius: 0.15,
     };
     s
-}
-
-fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap()
-        .install(f)
 }
 
 const N: u64 = 1000;

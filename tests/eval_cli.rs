@@ -57,6 +57,13 @@ const MAX_PELLET_RMSE_MM: f64 = 7.0;
 /// catch a regression of the headline figures, not the goal.
 const MIN_OVERALL_MEAN_R: f64 = 0.65;
 const MAX_OVERALL_MEAN_RMSE_MM: f64 = 2.2;
+/// Mean distance of a tongue pellet to the estimated tongue outline on tp001, mm (session 10:
+/// 0.48-1.34 mm; over the ten tasks at most 2.0 mm).
+const MAX_OUTLINE_MEAN_MM: f64 = 5.0;
+/// RMSE of the true trajectory scored against itself once aligned, per pellet dimension, mm:
+/// what the µm rounding of the files, the linear interpolation of 5 ms samples and the fitted
+/// transform leave (session 10: 0.081 mm at most).
+const MAX_TRUTH_RMSE_MM: f64 = 0.12;
 
 struct Fixture {
     dir: PathBuf,
@@ -282,7 +289,7 @@ fn one_task_with_wav_then_the_same_inversion_as_estimate() {
     assert_eq!(od.len(), 4, "{od:?}");
     for o in od {
         let m = o["mean_mm"].as_f64().unwrap();
-        assert!(m.is_finite() && m < 15.0, "{o}");
+        assert!(m.is_finite() && m < MAX_OUTLINE_MEAN_MM, "{o}");
     }
     let pic = std::fs::read_to_string(&svg).unwrap();
     assert!(pic.starts_with("<svg") && pic.contains("T3 y") && pic.contains("<circle"));
@@ -361,9 +368,13 @@ fn the_true_trajectory_scores_near_zero_once_the_speakers_are_aligned() {
     let (a, u) = (json(&aligned), json(&unaligned));
     let pa = pellets(&a);
     assert_eq!(pa.len(), 6);
+    let worst = pa.iter().map(|p| p.1.max(p.2)).fold(0.0f64, f64::max);
+    eprintln!("true trajectory: worst pellet dimension RMSE {worst:.3} mm");
     for (name, rx, ry, r_x, r_y, _) in &pa {
-        // Left: µm rounding, linear interpolation of 5 ms samples, the fitted transform.
-        assert!(*rx < 0.25 && *ry < 0.25, "{name}: {rx} {ry} mm");
+        assert!(
+            *rx < MAX_TRUTH_RMSE_MM && *ry < MAX_TRUTH_RMSE_MM,
+            "{name}: {rx} {ry} mm"
+        );
         for r in [r_x, r_y].into_iter().flatten() {
             assert!(*r > 0.99, "{name}: r {r}");
         }
@@ -461,6 +472,29 @@ fn speaker_folder_gives_a_table_with_every_task() {
     assert!(
         stdout.contains(&format!("mean r {mean_r:.3}")),
         "summary line and JSON agree: {stdout}"
+    );
+    // The tasks run in parallel, each with its own inversion: one thread gives the same
+    // table and report, byte for byte.
+    let (csv1, out1) = (w.join("table1.csv"), w.join("all1.json"));
+    run_ok(&[
+        "eval",
+        "--dir",
+        s(&dir),
+        "--out-csv",
+        s(&csv1),
+        "--out",
+        s(&out1),
+        "--threads",
+        "1",
+        "--quiet",
+    ]);
+    assert!(
+        std::fs::read(&csv1).unwrap() == text.as_bytes(),
+        "CSV differs with one thread"
+    );
+    assert!(
+        std::fs::read(&out1).unwrap() == std::fs::read(&out).unwrap(),
+        "JSON differs with one thread"
     );
 }
 

@@ -26,6 +26,10 @@ fn default_codebook() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("codebooks/default.vtcb")
 }
 
+/// Largest relative mesh volume error of an inverted shape (the model's per-mesh constraint
+/// keeps it small; measured on arctic_a0007 in session 10: 0.80 % at most, 0.40 % mean).
+const MAX_VOLUME_ERROR: f64 = 0.02;
+
 fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
@@ -84,7 +88,7 @@ fn outputs_follow_the_documented_format() {
             assert!(xy[0].as_f64().unwrap().is_finite() && xy[1].as_f64().unwrap().is_finite());
         }
         // Shapes stay physiological: volumes within the model's constraint.
-        assert!(f["max_volume_error"].as_f64().unwrap() < 0.05);
+        assert!(f["max_volume_error"].as_f64().unwrap() < MAX_VOLUME_ERROR);
         assert!(f["dynamic"]["formants_model_hz"].is_array());
         // The jaw-through-teeth defect is reported, never hidden (0 when the jaw is clear).
         assert!(f["jaw_through_teeth_mm"].as_f64().unwrap() >= 0.0);
@@ -160,6 +164,110 @@ fn result_does_not_depend_on_the_thread_count() {
         outs.push(serde_json::to_string(&v).unwrap());
     }
     assert!(outs[0] == outs[1], "results differ between 1 and 2 threads");
+}
+
+/// 1.5 s of the shipped real recording (0.5-2.0 s, voiced speech), written as a WAV.
+fn arctic_excerpt(dir: &Path) -> PathBuf {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("corpora/arctic_a0007.wav");
+    let mut r = hound::WavReader::open(&src).unwrap();
+    let spec = r.spec();
+    let rate = spec.sample_rate as usize;
+    let samples: Vec<i16> = r.samples::<i16>().map(|v| v.unwrap()).collect();
+    let out = dir.join("excerpt.wav");
+    let mut w = hound::WavWriter::create(&out, spec).unwrap();
+    for &v in &samples[rate / 2..2 * rate] {
+        w.write_sample(v).unwrap();
+    }
+    w.finalize().unwrap();
+    out
+}
+
+/// On real speech with many refinement blocks and targets: every output byte is the same
+/// with 1, 2 and 3 threads (JSON except the wall time, and the .txy), and the estimated
+/// activations obey the sampling's physiology (passive muscles off, jaw closers at most
+/// `JAW_CLOSER_MAX`, never both muscles of an antagonist pair), with volumes within the
+/// constraint.
+#[test]
+fn real_speech_is_thread_independent_and_physiological() {
+    let dir = temp_dir("excerpt");
+    let wav = arctic_excerpt(&dir);
+    let mut outs = Vec::new();
+    for n in ["1", "2", "3"] {
+        let (out, txy) = (
+            dir.join(format!("r{n}.json")),
+            dir.join(format!("r{n}.txy")),
+        );
+        let o = vtinv(&[
+            "invert",
+            s(&wav),
+            "--out",
+            s(&out),
+            "--txy",
+            s(&txy),
+            "--threads",
+            n,
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut v = json(&out);
+        v["summary"]["elapsed_s"] = serde_json::Value::Null;
+        outs.push((
+            serde_json::to_string(&v).unwrap(),
+            std::fs::read(&txy).unwrap(),
+            v,
+        ));
+    }
+    for k in 1..outs.len() {
+        assert!(
+            outs[k].0 == outs[0].0,
+            "JSON differs: 1 vs {} threads",
+            k + 1
+        );
+        assert!(
+            outs[k].1 == outs[0].1,
+            ".txy differs: 1 vs {} threads",
+            k + 1
+        );
+    }
+    let r = &outs[0].2;
+    let cb = codebook::read(&default_codebook()).unwrap();
+    let spec =
+        codebook::default_sampling(cb.layout(), &vtinv::model::Speaker::default_male()).unwrap();
+    let names = &cb.layout().muscle_names;
+    let statics: Vec<&serde_json::Value> = r["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| f["source"] == "static")
+        .collect();
+    assert!(statics.len() > 50, "{} static frames", statics.len());
+    assert!(r["targets"].as_array().unwrap().len() >= 6);
+    for f in &statics {
+        let acts = f["activations"].as_object().unwrap();
+        let a = |i: usize| acts[&names[i]].as_f64().unwrap();
+        for (i, [lo, hi]) in spec.ranges.iter().enumerate() {
+            assert!(
+                (*lo..=*hi).contains(&a(i)),
+                "t {}: {} = {} outside [{lo}, {hi}]",
+                f["time_s"],
+                names[i],
+                a(i)
+            );
+        }
+        for &(i, j) in &spec.antagonists {
+            assert!(
+                a(i) == 0.0 || a(j) == 0.0,
+                "t {}: antagonists {} {} and {} {} both active",
+                f["time_s"],
+                names[i],
+                a(i),
+                names[j],
+                a(j)
+            );
+        }
+        assert!(f["max_volume_error"].as_f64().unwrap() < MAX_VOLUME_ERROR);
+    }
+    assert!(!spec.antagonists.is_empty() && spec.ranges.iter().any(|r| r[1] < 1.0));
 }
 
 /// Session-7 audit: a voiced but extremely faint recording (about 1e-41 of full scale)
@@ -369,4 +477,44 @@ fn the_jaw_stays_out_of_the_teeth_unless_allowed() {
         !kept_out.contains("jaw through the upper teeth"),
         "{kept_out}"
     );
+}
+
+/// `--max-formant auto` and `--formant-scale auto` choose within their documented ranges and
+/// say what they chose; values that are not numbers, or out of range, are refused.
+#[test]
+fn automatic_ceiling_and_scale_stay_in_their_ranges() {
+    let dir = temp_dir("auto");
+    let out = dir.join("r.json");
+    let o = vtinv(&[
+        "invert",
+        s(&vowel()),
+        "--max-formant",
+        "auto",
+        "--formant-scale",
+        "auto",
+        "--dynamic-iterations",
+        "0",
+        "--out",
+        s(&out),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = json(&out);
+    let ceiling = r["analysis_max_formant_hz"].as_f64().unwrap();
+    assert!((4300.0..=5500.0).contains(&ceiling), "ceiling {ceiling} Hz");
+    let scale = r["summary"]["formant_scale"].as_f64().unwrap();
+    let (lo, hi, _) = vtinv::inverse::SCALE_RANGE;
+    assert!((lo..=hi).contains(&scale), "scale {scale}");
+    for (flag, value, expect) in [
+        ("--max-formant", "abc", "--max-formant"),
+        ("--max-formant", "-5", "--max-formant"),
+        ("--formant-scale", "abc", "--formant-scale"),
+        ("--formant-scale", "5", "formant scale"),
+    ] {
+        assert_fails_cleanly(
+            &["invert", s(&vowel()), flag, value, "--out", s(&out)],
+            &out,
+            expect,
+        );
+    }
 }

@@ -11,6 +11,15 @@ pub fn vtinv(args: &[&str]) -> std::process::Output {
         .expect("run vtinv")
 }
 
+/// Run `f` on a rayon pool of `threads` workers (determinism tests).
+pub fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
 /// Median (NaN for no values).
 pub fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
