@@ -21,6 +21,13 @@ const RELEASE_ENERGY_LEFT: f64 = 0.02;
 /// shape (cm): the solver's update tolerance is 1e-5 cm (measured 1.2e-10 cm, session 10).
 const SETTLE_OFF_REST_CM: f64 = 3e-5;
 
+/// Tongue mass against density x summed rest volumes: the same 120 terms summed in another
+/// order, round-off only (120 eps = 2.7e-14; measured 1.5e-16, session 10).
+const TONGUE_MASS_REL_TOL: f64 = 1e-13;
+/// The layer mass README states (g), to its printed rounding.
+const README_TONGUE_MASS_G: f64 = 47.7;
+const README_TONGUE_MASS_ROUNDING_G: f64 = 0.05;
+
 fn model() -> Model {
     Model::default_male()
 }
@@ -313,10 +320,16 @@ fn sparse_cholesky_matches_a_dense_solve() {
 
 #[test]
 fn forces_are_minus_the_energy_gradient_and_the_tangent_is_their_derivative() {
-    const FORCE_REL_TOL: f64 = 1e-5;
-    /// The exact tangent (negative geometric terms kept); what remains is the smoothing of
-    /// kinks (contact onset, force-length range edges) crossed by the finite difference.
-    const TANGENT_REL_TOL: f64 = 1e-3;
+    /// Energy slope by central differences against -f.d, relative (measured 1.2e-11,
+    /// session 10) ...
+    const FORCE_REL_TOL: f64 = 5e-11;
+    /// ... plus the round-off of the energy difference: E eps / h = 5e-5 at E = 4.9e5 erg,
+    /// h = 1e-6 (measured absolute error 4.1e-6).
+    const FORCE_ABS_TOL: f64 = 1e-4;
+    /// The exact tangent (negative geometric terms kept) against differences of the forces:
+    /// relative norm over all unpinned coordinates (a ratio of norms, so no absolute floor),
+    /// measured 3.1e-7 (session 10).
+    const TANGENT_REL_TOL: f64 = 1e-6;
     let m = model();
     let x0 = deformed_state(&m);
     let sys = &m.system;
@@ -337,16 +350,23 @@ fn forces_are_minus_the_energy_gradient_and_the_tangent_is_their_derivative() {
         })
         .collect();
     let (de, fd, rel) = common::static_fd_check(&m, &map, &q0, &d, 1e-6);
+    println!(
+        "energy slope vs -f.d: relative {:.2e}; tangent relative error {rel:.2e}",
+        (de - fd).abs() / fd.abs()
+    );
     assert!(
-        (de - fd).abs() <= FORCE_REL_TOL * fd.abs() + 1e-3,
+        (de - fd).abs() <= FORCE_REL_TOL * fd.abs() + FORCE_ABS_TOL,
         "energy slope {de} vs -f.d {fd}"
     );
-    println!("tangent relative error {rel:.2e}");
     assert!(
         rel < TANGENT_REL_TOL,
         "tangent vs finite differences: {rel}"
     );
 }
+
+/// Largest node distance (cm) after 64 ms between the default 2 ms step and a 62.5 us
+/// reference: measured 8.0e-4 cm (session 10).
+const DEFAULT_STEP_ERROR_CM: f64 = 2e-3;
 
 #[test]
 fn halving_the_step_shows_second_order_convergence() {
@@ -393,7 +413,7 @@ fn halving_the_step_shows_second_order_convergence() {
     let orders = [(e[0] / e[1]).log2(), (e[1] / e[2]).log2()];
     println!("errors {e:?} cm, observed orders {orders:?}");
     assert!(
-        e[0] < 0.005,
+        e[0] < DEFAULT_STEP_ERROR_CM,
         "the default 2 ms step is {} cm off the reference",
         e[0]
     );
@@ -403,31 +423,28 @@ fn halving_the_step_shows_second_order_convergence() {
     );
 }
 
+/// Run-to-run determinism only: the simulator is sequential (no rayon in `src/model`, faer
+/// with `Par::Seq`), so a rayon pool's thread count cannot reach it; thread-count tests
+/// belong to the parallel callers (codebook build, inversion).
 #[test]
-fn results_are_bitwise_identical_across_runs_and_thread_counts() {
+fn simulation_is_bitwise_identical_from_run_to_run() {
     let m = model();
     let map = m
         .map_from_pairs(&[("GGp".into(), 0.8), ("SG".into(), 0.4)])
         .unwrap();
-    let go = |threads: usize| -> Vec<u64> {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
-            let mut sim = Simulator::new(&m, SimulatorSettings::default()).unwrap();
-            for _ in 0..50 {
-                sim.step(&map).unwrap();
-            }
-            sim.positions()
-                .iter()
-                .flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
-                .collect()
-        })
+    let go = || -> Vec<u64> {
+        let mut sim = Simulator::new(&m, SimulatorSettings::default()).unwrap();
+        for _ in 0..50 {
+            sim.step(&map).unwrap();
+        }
+        sim.positions()
+            .iter()
+            .flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+            .collect()
     };
-    let a = go(1);
-    assert_eq!(a, go(2));
-    assert_eq!(a, go(1));
+    let a = go();
+    assert_eq!(a, go());
+    assert_eq!(a, go());
 }
 
 #[test]
@@ -442,7 +459,26 @@ fn mesh_is_the_papers_and_planes_are_mirror_images() {
             assert_eq!(x[tongue_node(1, ray, ring)].z, 0.0);
         }
     }
-    println!("tongue layer mass {:.1} g", m.body.tongue_mass());
+    // The lumped masses are the density times each hexahedron's volume, shared among its
+    // 8 nodes: their sum is the density times the layer's volume, recomputed here from the
+    // rest shape (not from the stored `rest_volumes`).
+    let volume: f64 = (0..m.body.hexes.len())
+        .map(|j| m.body.mesh_volume(j, &m.body.rest))
+        .sum();
+    let expected = vtinv::model::params::TISSUE_DENSITY * volume;
+    let mass = m.body.tongue_mass();
+    println!(
+        "tongue layer mass {mass:.3} g, density x rest volume {expected:.3} g (relative {:.1e})",
+        (mass - expected).abs() / expected
+    );
+    assert!(
+        (mass - expected).abs() <= TONGUE_MASS_REL_TOL * expected,
+        "tongue mass {mass} g vs density x volume {expected} g"
+    );
+    assert!(
+        (mass - README_TONGUE_MASS_G).abs() <= README_TONGUE_MASS_ROUNDING_G,
+        "tongue mass {mass:.2} g, README says {README_TONGUE_MASS_G} g"
+    );
 }
 
 #[test]
