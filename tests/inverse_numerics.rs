@@ -19,6 +19,11 @@ use vtinv::inverse::qp::{
 /// shape terms, and the jaw/teeth nonlinearities.
 const JACOBIAN_REL_TOL: f64 = 0.06;
 const JACOBIAN_ABS_TOL_HZ: f64 = 5.0;
+/// The linearised shape after a 0.02 step of the first muscle misses the re-solved one by at
+/// most this fraction of the move (measured 0.027 / 0.044 / 0.158 for the three cases) plus
+/// an absolute floor (cm; measured misses 1.4e-4 to 1.2e-2 cm).
+const SHAPE_PREDICTION_REL_TOL: f64 = 0.2;
+const SHAPE_PREDICTION_ABS_TOL_CM: f64 = 1e-4;
 
 fn map_of(fw: &ModelForward, pairs: &[(&str, f64)]) -> Vec<f64> {
     let names = fw.model.muscle_names();
@@ -44,6 +49,7 @@ fn implicit_jacobian_matches_finite_differences_of_the_static_solve() {
         &[("SG", 0.5), ("OO", 0.7), ("TEa", 0.2)],
     ];
     let mut worst: f64 = 0.0;
+    let mut worst_miss: f64 = 0.0;
     for pairs in cases {
         let map = map_of(&fw, pairs);
         let (d, x) = fw.evaluate_from(&map, None);
@@ -93,12 +99,18 @@ fn implicit_jacobian_matches_finite_differences_of_the_static_solve() {
             .zip(&x2)
             .map(|(a, b)| (a - b).norm())
             .fold(0.0f64, f64::max);
+        println!(
+            "{pairs:?}: shape prediction misses by {miss:.2e} cm for a move of {moved:.2e} cm"
+        );
+        worst_miss = worst_miss.max(miss / moved);
         assert!(
-            miss < 0.2 * moved + 1e-4,
+            miss < SHAPE_PREDICTION_REL_TOL * moved + SHAPE_PREDICTION_ABS_TOL_CM,
             "{pairs:?}: predicted shape misses by {miss:.2e} cm for a move of {moved:.2e} cm"
         );
     }
-    println!("worst Jacobian error / tolerance: {worst:.2}");
+    println!(
+        "worst Jacobian error / tolerance: {worst:.2}; worst shape miss / move {worst_miss:.3}"
+    );
 }
 
 /// dF/da of the small QP problems below (Hz per activation unit, one row per muscle).
@@ -108,6 +120,23 @@ const STEP_JACOBIAN: [[f64; 4]; 4] = [
     [150.0, -150.0, -500.0, 100.0],
     [5.0, 10.0, 40.0, 20.0],
 ];
+
+/// The clarabel step's objective against the projected-gradient reference's, both ways:
+/// relative (measured at most 1.1e-7, clarabel the higher: interior-point accuracy) ...
+const QP_OBJECTIVE_REL_TOL: f64 = 5e-7;
+/// ... plus an absolute floor for an optimum near zero (measured differences at most 2.2e-9).
+const QP_OBJECTIVE_ABS_TOL: f64 = 1e-9;
+/// The reference's natural residual max_j |d - P(d - grad)| at its end (P the projection on
+/// the step's box): it has converged, so the comparison above is against an optimum.
+/// Measured at most 2.0e-9 (0 where every component ends on a bound).
+const REFERENCE_RESIDUAL_TOL: f64 = 1e-8;
+/// Central-difference step of the residual's gradient (activation units).
+const GRADIENT_STEP: f64 = 1e-6;
+/// `QpStep::predicted` is the objective at the step, the same sum: round-off only.
+const PREDICTED_REL_TOL: f64 = 1e-9;
+const PREDICTED_ABS_TOL: f64 = 1e-12;
+/// The step's bounds and trust region hold to round-off (activation units).
+const BOX_TOL: f64 = 1e-12;
 
 #[test]
 fn clarabel_step_matches_projected_gradient_reference() {
@@ -164,16 +193,47 @@ fn clarabel_step_matches_projected_gradient_reference() {
             let a: Vec<f64> = current.iter().zip(d).map(|(x, y)| x + y).collect();
             objective(&p, &lin, &a)
         };
+        // Zero exactly at a box-constrained minimum. The objective is quadratic: central
+        // differences give its gradient to round-off.
+        let residual = {
+            let mut r: f64 = 0.0;
+            for j in 0..4 {
+                let (lo, hi) = (
+                    (lower[j] - current[j]).max(-radius).min(0.0),
+                    (upper[j] - current[j]).min(radius).max(0.0),
+                );
+                let (mut dp, mut dm) = (reference.clone(), reference.clone());
+                dp[j] += GRADIENT_STEP;
+                dm[j] -= GRADIENT_STEP;
+                let g = (value(&dp) - value(&dm)) / (2.0 * GRADIENT_STEP);
+                r = r.max((reference[j] - (reference[j] - g).clamp(lo, hi)).abs());
+            }
+            r
+        };
         let (vq, vr) = (value(&step.delta), value(&reference));
-        assert!(
-            vq <= vr * (1.0 + 1e-4) + 1e-9,
-            "radius {radius}: clarabel objective {vq:.6e} worse than the reference {vr:.6e}"
+        println!(
+            "radius {radius}, anchor {}: clarabel {vq:.8e}, reference {vr:.8e} (relative {:.1e}), \
+             reference residual {residual:.1e}",
+            p.anchor.is_some(),
+            (vq - vr).abs() / vr
         );
-        assert!((step.predicted - vq).abs() <= 1e-12 + 1e-9 * vq);
+        assert!(
+            residual <= REFERENCE_RESIDUAL_TOL,
+            "radius {radius}: the reference did not converge (projected-gradient residual {residual:.2e})"
+        );
+        assert!(
+            (vq - vr).abs() <= QP_OBJECTIVE_REL_TOL * vr + QP_OBJECTIVE_ABS_TOL,
+            "radius {radius}: clarabel objective {vq:.8e} vs the reference {vr:.8e}"
+        );
+        assert!(
+            (step.predicted - vq).abs() <= PREDICTED_ABS_TOL + PREDICTED_REL_TOL * vq,
+            "predicted {} vs objective {vq}",
+            step.predicted
+        );
         for (j, d) in step.delta.iter().enumerate() {
-            assert!(d.abs() <= radius + 1e-12, "trust region");
+            assert!(d.abs() <= radius + BOX_TOL, "trust region");
             let a = current[j] + d;
-            assert!(a >= lower[j] - 1e-12 && a <= upper[j] + 1e-12, "bounds");
+            assert!(a >= lower[j] - BOX_TOL && a <= upper[j] + BOX_TOL, "bounds");
         }
         // The locked muscle (upper 0) stays at 0.
         assert_eq!(current[1] + step.delta[1], 0.0);
