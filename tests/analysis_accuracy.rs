@@ -9,24 +9,24 @@ use std::path::Path;
 use vtinv::analysis::testsignal::{steady_vowel, vowel_glide, MALE_VOWELS};
 use vtinv::analysis::{analyse_samples, analyse_wav, AnalysisSettings, ChannelSelect};
 
-/// Median absolute relative error over voiced frames, pooled over all vowels and F0s.
-/// The issue's targets are 3 % for F1 and 2 % for F2 and F3, and they are the bounds.
-/// Measured: F1, F2, F3 below 0.01 %, worst condition F1 0.17 %, F2 0.01 %, F3 0.01 %: the
-/// closed-phase refit (default) sees the free response of the all-pole filter between the
-/// pulses, so it is exact on these vowels. Without it, at LPC order 11: F1 2.23 %, F2 0.71 %,
-/// F3 0.69 %, worst F1 19.2 % (/i/ at 190 Hz); at Praat's order 10: F1 1.96 %, F2 0.85 %,
-/// F3 0.38 %, worst F1 12.9 %; with Burg LPC on all frames, as Praat: 3.81 %, 1.20 %,
-/// 0.56 %. The worst conditions there are harmonic attraction at high F0.
-const MAX_F1_ERROR: f64 = 0.03;
-const TARGET_F1_ERROR: f64 = 0.03;
-const MAX_F2_ERROR: f64 = 0.02;
-const MAX_F3_ERROR: f64 = 0.02;
+/// The issue's targets for the median absolute relative error (F1, F2, F3), pooled over all
+/// vowels and F0s; the regression bounds below are far tighter.
+const ISSUE_TARGET_ERROR: [f64; 3] = [0.03, 0.02, 0.02];
+/// Regression bounds on that pooled median. Measured (session 10): F1 0.0011 %, F2 0.0022 %,
+/// F3 0.0020 %: the closed-phase refit (default) sees the free response of the all-pole
+/// filter between the pulses, so it is exact on these vowels. Without it, at LPC order 11:
+/// F1 2.23 %, F2 0.71 %, F3 0.69 %, worst F1 19.2 % (/i/ at 190 Hz); at Praat's order 10:
+/// F1 1.96 %, F2 0.85 %, F3 0.38 %, worst F1 12.9 %; with Burg LPC on all frames, as Praat:
+/// 3.81 %, 1.20 %, 0.56 %. The worst conditions there are harmonic attraction at high F0.
+/// Until session 10 the bounds were the issue's targets, which no longer discriminated.
+const MAX_POOLED_ERROR: [f64; 3] = [5e-5, 1e-4, 1e-4];
 /// Worst single vowel/F0 condition (median over its frames): no condition may be wildly off.
 /// F1 was bounded by 20 % until session 7, which let a regression through: the closed-phase
 /// refit's guard (a 15 % limit on its F1 shift) threw the refit away exactly where it matters,
 /// /i/ and /u/ at F0 190 Hz (worst F1 19.2 %). The guard now also allows half of F0
-/// (`vtinv::analysis::engine::HARMONIC_PULL`), and the bound is tight enough to catch it.
-const MAX_CONDITION_ERROR: [f64; 3] = [0.02, 0.02, 0.02];
+/// (`vtinv::analysis::engine::HARMONIC_PULL`). Measured (session 10): F1 0.171 % (/u/ at
+/// 250 Hz), F2 0.0078 %, F3 0.0143 %; the bounds were 2 % each until then.
+const MAX_CONDITION_ERROR: [f64; 3] = [0.005, 5e-4, 5e-4];
 /// Voiced frames of a steady synthetic vowel (edges excluded) should almost all be voiced.
 const MIN_SYNTH_VOICED: f64 = 0.9;
 /// F0 of synthetic vowels: median relative error.
@@ -80,7 +80,7 @@ fn synthetic_vowels_formants_within_tolerance() {
     let m: Vec<f64> = pooled.iter().map(|e| median(e.clone())).collect();
     let f0m = median(f0_errors);
     println!(
-        "pooled median abs relative error: F1 {:.2} %, F2 {:.2} %, F3 {:.2} %; worst condition F1 {:.2} %, F2 {:.2} %, F3 {:.2} %; F0 {:.3} %",
+        "pooled median abs relative error: F1 {:.4} %, F2 {:.4} %, F3 {:.4} %; worst condition F1 {:.4} %, F2 {:.4} %, F3 {:.4} %; F0 {:.4} %",
         100.0 * m[0],
         100.0 * m[1],
         100.0 * m[2],
@@ -89,13 +89,14 @@ fn synthetic_vowels_formants_within_tolerance() {
         100.0 * worst[2],
         100.0 * f0m
     );
-    assert!(m[0] <= MAX_F1_ERROR, "F1 median error {}", m[0]);
-    assert!(m[1] <= MAX_F2_ERROR, "F2 median error {}", m[1]);
-    assert!(m[2] <= MAX_F3_ERROR, "F3 median error {}", m[2]);
-    if m[0] > TARGET_F1_ERROR {
-        println!(
-            "NOTE: F1 error {:.2} % is above the 3 % target",
-            100.0 * m[0]
+    for k in 0..3 {
+        assert!(
+            m[k] <= MAX_POOLED_ERROR[k],
+            "F{} median error {:.4} % above the regression bound {} % (issue target {} %)",
+            k + 1,
+            100.0 * m[k],
+            100.0 * MAX_POOLED_ERROR[k],
+            100.0 * ISSUE_TARGET_ERROR[k]
         );
     }
     for k in 0..3 {
