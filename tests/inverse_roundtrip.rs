@@ -30,7 +30,17 @@ use vtinv::model::Speaker;
 /// 0.7 mm for the millimetre-scale moves that small changes of the measured tracks cause
 /// where the formants do not decide the shape (issue 7's 1.6 mm is not met). Session 6 (effort
 /// prior of the initial path): 2.23 mm (a-i-a) and 1.17 mm (e-o); bound 3.5 -> 3.0 mm.
+/// Since session 10 also one bound per sequence: measured 2.22 mm (a-i-a) and 1.20 mm (e-o),
+/// sessions 9 and 10, plus the same 0.7 mm; the common bound let e-o lose 1.8 mm unnoticed.
 const MAX_STATIC_POINT_ERROR_MM: f64 = 3.0;
+/// The per-sequence static bounds: measured plus this margin (see above).
+const STATIC_NOISE_MARGIN_MM: f64 = 0.7;
+const AIA_STATIC_POINT_ERROR_MM: f64 = 2.22 + STATIC_NOISE_MARGIN_MM;
+const EO_STATIC_POINT_ERROR_MM: f64 = 1.20 + STATIC_NOISE_MARGIN_MM;
+/// Mean relative F1-F4 misfit of the static inversion against the measured tracks, each
+/// formant, at most: issue 7's acceptance (2 %). Measured (sessions 9 and 10): a-i-a 1.0 /
+/// 1.1 / 0.5 / 1.0 %, e-o 0.2 / 0.5 / 1.6 / 0.6 %.
+const MAX_MEAN_STATIC_MISFIT_PCT: f64 = 2.0;
 /// Mean tongue-point error (mm) of the dynamic re-simulation at most (regression bound).
 /// Session 6 measured 2.32 mm (a-i-a) and 2.30 mm (e-o) with targets commanded 0.1 s ahead
 /// (`inverse::dynamic::TARGET_LEAD_S`); with 0.04 s they were 2.86 and 3.08 mm.
@@ -38,7 +48,8 @@ const MAX_DYNAMIC_POINT_ERROR_MM: f64 = 2.8;
 /// Median relative F1 and F2 misfit against the measured tracks at most.
 const MAX_MEDIAN_F12_MISFIT: f64 = 0.03;
 
-const SEQUENCES: [(&str, &str); 2] = [
+/// (label, target sequence, static T1-T4 bound in mm).
+const SEQUENCES: [(&str, &str, f64); 2] = [
     (
         "a-i-a, 200 ms transitions",
         "hold_ms = 250
@@ -57,6 +68,7 @@ tongue_tip_mm = [-13, -11]
 tongue_dorsum_mm = [-61, -4]
 jaw_mm = [-5, -17]
 ",
+        AIA_STATIC_POINT_ERROR_MM,
     ),
     (
         "e-o, rounded",
@@ -71,6 +83,7 @@ tongue_dorsum_mm = [-65, 2]
 jaw_mm = [-4.5, -14]
 lip_rounding = 0.7
 ",
+        EO_STATIC_POINT_ERROR_MM,
     ),
 ];
 
@@ -92,7 +105,7 @@ fn inversion_of_model_generated_speech() {
          | tracker error F1-F4 (%) |"
     );
     println!("|---|---|---|---|---|---|---|---|");
-    for (label, text) in SEQUENCES {
+    for (label, text, max_static_mm) in SEQUENCES {
         let seq = TargetSequence::from_toml(text, &speaker).unwrap();
         let gt = generate(&fw, &seq, &declining_f0(120.0), 16000).unwrap();
         let samples: Vec<f64> = gt.samples.iter().map(|&v| v as f64).collect();
@@ -152,6 +165,19 @@ fn inversion_of_model_generated_speech() {
             "{label}: static T1-T4 error {:.2} mm",
             e_static / n as f64
         );
+        assert!(
+            e_static / (n as f64) <= max_static_mm,
+            "{label}: static T1-T4 error {:.2} mm above this sequence's {max_static_mm:.2} mm",
+            e_static / n as f64
+        );
+        for (q, m) in inv.summary.mean_formant_error_pct.iter().enumerate() {
+            let m = m.unwrap_or_else(|| panic!("{label}: no static F{} misfit", q + 1));
+            assert!(
+                m <= MAX_MEAN_STATIC_MISFIT_PCT,
+                "{label}: mean static F{} misfit {m:.2} %",
+                q + 1
+            );
+        }
         assert!(
             e_dyn / (n as f64) <= MAX_DYNAMIC_POINT_ERROR_MM,
             "{label}: dynamic T1-T4 error {:.2} mm",
