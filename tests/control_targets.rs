@@ -12,6 +12,11 @@ use vtinv::model::{
     static_equilibrium, Model, Simulator, SimulatorSettings, Speaker, StaticSettings,
 };
 
+/// No chatter: total variation of any activation over the a-i-u-o run, activation units per
+/// second (a 0 -> 1 -> 0 swing counts 2). Measured 4.3 (GGa, the busiest; session 10;
+/// README's 3.8, SG, is older).
+const MAX_ACTIVATION_VARIATION_PER_S: f64 = 8.0;
+
 fn setup() -> (Model, Speaker, std::sync::Arc<MuscleWorkspace>) {
     let speaker = Speaker::default_male();
     let model = Model::new(&speaker).unwrap();
@@ -48,7 +53,7 @@ fn sequences_parse_and_bad_ones_are_refused_with_reasons() {
         ("[[target]]\ntime_ms = 0\n", "needs a phone"),
         ("hold_ms = 10\n", "target"),
         ("[[target]]\ntime_ms = -5\nphone = \"a\"\n", "time_ms"),
-        ("not toml at all [", ""),
+        ("not toml at all [", "TOML parse error at line 1"),
     ] {
         let e = TargetSequence::from_toml(text, &speaker)
             .unwrap_err()
@@ -90,9 +95,8 @@ fn controller_keeps_activations_bounded_and_antagonists_apart() {
         variation[busiest] / seconds
     );
     for (i, v) in variation.iter().enumerate() {
-        // No chatter: an activation may swing 0 -> 1 -> 0 a few times per second, not more.
         assert!(
-            v / seconds < 8.0,
+            v / seconds < MAX_ACTIVATION_VARIATION_PER_S,
             "{} varies by {:.1} per second",
             names[i],
             v / seconds
