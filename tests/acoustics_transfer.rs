@@ -17,8 +17,19 @@ const UNIFORM_REL_TOL: f64 = 0.01;
 const REFERENCE_REL_TOL: f64 = 0.01;
 /// ... plus an absolute slack for rounding (Hz).
 const REFERENCE_ABS_TOL_HZ: f64 = 1.0;
-/// Resonances narrower than this are refined to 0.2 % (F) and 5 % (B) whatever the grid.
+/// Resonances narrower than this are refined whatever the grid (the tolerances below).
 const NARROW_BANDWIDTH_HZ: f64 = 200.0;
+/// Default formant grid against a 2000-point one, relative, narrow resonances: F (measured
+/// at most 8.8e-5, session 10) and B (3.8e-4); the bounds were 0.2 % and 5 % until then.
+const FINE_GRID_NARROW_FREQ_REL_TOL: f64 = 3e-4;
+const FINE_GRID_NARROW_BW_REL_TOL: f64 = 2e-3;
+/// ... wide ones, where the real-axis sampling is approximate: F (measured 1.16 %, an /i/
+/// F3) and B (16.9 %).
+const FINE_GRID_WIDE_FREQ_REL_TOL: f64 = 0.015;
+const FINE_GRID_WIDE_BW_REL_TOL: f64 = 0.2;
+/// ... plus an absolute floor on bandwidths (Hz; narrow ones measured within 0.0097 Hz; was
+/// 1 Hz).
+const FINE_GRID_BW_ABS_TOL_HZ: f64 = 0.05;
 
 fn data(name: &str) -> String {
     let path = format!("{}/tests/data/{name}", env!("CARGO_MANIFEST_DIR"));
@@ -365,9 +376,9 @@ fn solver_is_reusable_and_consistent() {
             let (x, y) = (first[i].frequencies()[n], f.frequencies()[n]);
             let (bx, by) = (first[i].bandwidths()[n], f.bandwidths()[n]);
             let (f_tol, b_tol) = if by < NARROW_BANDWIDTH_HZ {
-                (0.002, 0.05)
+                (FINE_GRID_NARROW_FREQ_REL_TOL, FINE_GRID_NARROW_BW_REL_TOL)
             } else {
-                (0.015, 0.2)
+                (FINE_GRID_WIDE_FREQ_REL_TOL, FINE_GRID_WIDE_BW_REL_TOL)
             };
             assert!(
                 (x - y).abs() < f_tol * y,
@@ -375,7 +386,7 @@ fn solver_is_reusable_and_consistent() {
                 n + 1
             );
             assert!(
-                (bx - by).abs() < b_tol * by + 1.0,
+                (bx - by).abs() < b_tol * by + FINE_GRID_BW_ABS_TOL_HZ,
                 "{v} B{}: {bx} vs fine {by}",
                 n + 1
             );
@@ -496,6 +507,24 @@ fn formants_near_a_known_tract_match_the_full_search() {
             .formants_near(&af, base.frequencies())
             .expect("started at its own formants");
         assert_eq!(same.len(), base.len(), "{file} {v}");
+        // The tolerances of the perturbed tracts below (measured at most 0.026 Hz narrow).
+        for k in 0..base.len() {
+            let (a, b, bw) = (
+                same.frequencies()[k],
+                base.frequencies()[k],
+                base.bandwidths()[k],
+            );
+            let tol = if bw < NEAR_NARROW_HZ {
+                NEAR_FREQ_TOL_HZ
+            } else {
+                NEAR_WIDE_REL_TOL * b
+            };
+            assert!(
+                (a - b).abs() <= tol,
+                "{file} {v} F{}: started at its own formant {b}, found {a} (B {bw})",
+                k + 1
+            );
+        }
         for amplitude in [0.01, 0.03, 0.06] {
             let p = perturbed(&af, &mut rng, amplitude);
             let full = solver.formants(&p);
