@@ -91,9 +91,15 @@ fn formant_index_on_codebook_matches_brute_force_and_skips_invalid() {
     }
     assert!(idx.knn([0.0, 1000.0, 2000.0], 5).is_empty());
     // Coverage of formant targets.
-    let cov = vtinv::codebook::target_coverage(&cb, &[("i", 270.0, 2290.0), ("a", 730.0, 1090.0)]);
-    for c in &cov {
-        let e = cb.entry(c.best_entry.unwrap());
+    let targets = [("i", 270.0, 2290.0), ("a", 730.0, 1090.0)];
+    let cov = vtinv::codebook::target_coverage(&cb, &targets);
+    assert_eq!(cov.len(), targets.len(), "one coverage row per target");
+    for (c, t) in cov.iter().zip(&targets) {
+        assert_eq!((c.name.as_str(), c.f1_hz, c.f2_hz), *t);
+        let best = c
+            .best_entry
+            .unwrap_or_else(|| panic!("{}: no best entry in a codebook with valid ones", c.name));
+        let e = cb.entry(best);
         assert!(e.flags.is_valid());
         let brute = cb
             .iter()
