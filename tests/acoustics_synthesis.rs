@@ -152,7 +152,13 @@ fn static_tract_impulse_response_matches_transfer_function() {
         .unwrap();
         let tf_own = transfer_function_peaks(&own, &matched_settings(), df, 5000.0);
         // (Peaks below 100 Hz are the sub-dB yielding-wall ripple in both models, no formant.)
-        for &fo in tf_own.iter().filter(|&&f| f >= 100.0).take(3) {
+        let own_peaks: Vec<f64> = tf_own.iter().copied().filter(|&f| f >= 100.0).collect();
+        assert!(
+            own_peaks.len() >= 3,
+            "{name}: only {} |H| peaks of the simulated tube above 100 Hz: {tf_own:?}",
+            own_peaks.len()
+        );
+        for &fo in &own_peaks[..3] {
             let po = nearest(&peaks, fo);
             assert!(
                 (po - fo).abs() <= SYNTH_VS_OWN_TUBE_REL_TOL * fo,
