@@ -14,6 +14,11 @@ use vtinv::analysis::{
 
 /// F1 of a decoded synthetic /a/ must match the in-memory analysis this closely (relative).
 const DECODE_TOLERANCE: f64 = 0.02;
+/// Median F1 of each channel of a stereo file against its synthetic vowel's F1 (Hz):
+/// measured 0.002 Hz (/a/) and 0.021 Hz (/u/), session 10 (the fit is exact on these
+/// vowels, see analysis_accuracy); the bounds were 40 and 30 Hz. Swapped channels would be
+/// 430 Hz off.
+const CHANNEL_F1_TOL_HZ: f64 = 0.1;
 
 fn temp_dir() -> PathBuf {
     let d = std::env::temp_dir().join(format!("vtinv-analysis-robust-{}", std::process::id()));
@@ -277,9 +282,12 @@ fn huge_declared_sizes_do_not_allocate() {
         AnalysisError::Truncated { .. }
     ));
     // RIFF size lies (too big): ignored, the chunks are what counts.
+    let (honest, _) = analyse(&write("riff_size_honest.wav", &base)).unwrap();
+    assert!(!honest.frames.is_empty());
     let mut b = base.clone();
     b[4..8].copy_from_slice(&0xFFFF_FFFFu32.to_le_bytes());
-    assert!(analyse(&write("riff_size.wav", &b)).is_ok());
+    let (lying, _) = analyse(&write("riff_size.wav", &b)).unwrap();
+    assert_eq!(lying, honest, "a lying RIFF size changed the analysis");
 }
 
 #[test]
@@ -446,13 +454,22 @@ fn stereo_mix_and_channel_selection() {
     let s = AnalysisSettings::default();
     let (left, _) = analyse_wav(&p, ChannelSelect::Index(0), &s).unwrap();
     let (right, _) = analyse_wav(&p, ChannelSelect::Index(1), &s).unwrap();
+    println!(
+        "channel 0 (/a/) F1 {:.3} Hz, channel 1 (/u/) F1 {:.3} Hz",
+        median_f1(&left),
+        median_f1(&right)
+    );
+    let (a_f1, u_f1) = (
+        MALE_VOWELS[2].1.formants_hz[0],
+        MALE_VOWELS[4].1.formants_hz[0],
+    );
     assert!(
-        (median_f1(&left) - 730.0).abs() < 40.0,
+        (median_f1(&left) - a_f1).abs() < CHANNEL_F1_TOL_HZ,
         "{}",
         median_f1(&left)
     );
     assert!(
-        (median_f1(&right) - 300.0).abs() < 30.0,
+        (median_f1(&right) - u_f1).abs() < CHANNEL_F1_TOL_HZ,
         "{}",
         median_f1(&right)
     );
