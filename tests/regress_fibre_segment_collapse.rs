@@ -18,6 +18,11 @@ use vtinv::model::{static_equilibrium, Model, StaticSettings, StaticSolution, St
 /// Relative + absolute tolerance of the finite-difference checks of the segment length.
 const FD_REL_TOL: f64 = 1e-6;
 const FD_ABS_TOL: f64 = 1e-9;
+/// The assembled Hessian against differences of the gradient: relative (measured 3.5e-9,
+/// session 10) plus a floor in units of 1/len (the Hessian's scale; measured error x len
+/// 1.25e-9, the truncation h^2 / 2 len^3 at len = delta). Both were 1e-4 until session 10.
+const HESSIAN_FD_REL_TOL: f64 = 1e-8;
+const HESSIAN_FD_ABS_TOL_CM: f64 = 5e-9;
 
 /// Entry 10 of the seed-1 default codebook of session 7 (built by the kinked model), whose
 /// static solve from rest stalled: IL 0.96 with GGm, HG, SL, MH and LPi.
@@ -90,7 +95,7 @@ fn smoothed_segment_length_has_the_gradient_and_hessian_the_forces_use() {
             );
             let fd_h = (gp - gm) / (2.0 * h);
             for r in 0..3 {
-                let tol = 1e-4 * hess[(r, k)].abs() + 1e-4 / len;
+                let tol = HESSIAN_FD_REL_TOL * hess[(r, k)].abs() + HESSIAN_FD_ABS_TOL_CM / len;
                 assert!(
                     (fd_h[r] - hess[(r, k)]).abs() <= tol,
                     "Hessian ({r},{k}) at {d:?}: finite difference {}, assembled {}",
@@ -178,7 +183,12 @@ fn assembled_forces_and_tangent_are_exact_at_a_collapsed_segment() {
     // tangent = d(force), by central differences along a direction that moves the
     // segment's two anchors towards and past each other.
     const FORCE_REL_TOL: f64 = 1e-5;
-    const TANGENT_REL_TOL: f64 = 1e-4;
+    /// At the equilibrium -f.d is only 4.3e-4, so the floor decides: the round-off of the
+    /// energy difference, E eps / h = 6e-5 at E = 5.4e5 erg, h = 1e-6 (measured 8.0e-5,
+    /// session 10; was 1e-3).
+    const FORCE_ABS_TOL: f64 = 3e-4;
+    /// Measured 6.4e-7 (session 10; was 1e-4).
+    const TANGENT_REL_TOL: f64 = 2e-6;
     let (model, sol) = stalled_map_equilibrium();
     let sys = &model.system;
     let nr = sys.pattern.n;
@@ -200,8 +210,12 @@ fn assembled_forces_and_tangent_are_exact_at_a_collapsed_segment() {
         d[ra + c] = towards[c];
     }
     let (de, fd, rel) = common::static_fd_check(&model, &STALLED_MAP, &q0, &d, 1e-6);
+    println!(
+        "energy slope {de:.3e} vs -f.d {fd:.3e} (difference {:.1e}); tangent relative error {rel:.1e}",
+        (de - fd).abs()
+    );
     assert!(
-        (de - fd).abs() <= FORCE_REL_TOL * fd.abs() + 1e-3,
+        (de - fd).abs() <= FORCE_REL_TOL * fd.abs() + FORCE_ABS_TOL,
         "energy slope {de} vs -f.d {fd}"
     );
     assert!(
