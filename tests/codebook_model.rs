@@ -51,6 +51,73 @@ fn default_codebook_matches_current_model() {
     assert!(cb.len() >= 1000);
 }
 
+/// Quality of the shipped codebook (regression bounds; codebooks/README.md). Measured
+/// (session 10): 9706 of 10 000 entries valid (97.1 %), 17 non-converged (595 before session
+/// 8's fibre-segment fix).
+const MIN_DEFAULT_VALID_FRACTION: f64 = 0.95;
+const MAX_DEFAULT_NON_CONVERGED: u64 = 50;
+/// Vowel means of tests/data/male_vowel_formants.csv with a valid entry within 5 % in F1
+/// and F2 (`target_coverage`, as `vtinv codebook info` prints it): measured 12 of 27. The
+/// acceptance (all within 5 %) is not met: model limits, see codebooks/README.md.
+const COVERAGE_WITHIN_PCT: f64 = 5.0;
+const MIN_DEFAULT_VOWELS_COVERED: usize = 12;
+const VOWEL_MEANS: usize = 27;
+
+/// `(source/vowel, F1, F2)` rows of a vowel table, read as `vtinv codebook info --targets`
+/// reads it (`#` comments, a `source,...` header, then source,vowel,f1_hz,f2_hz[,...]).
+fn vowel_means(text: &str) -> Vec<(String, f64, f64)> {
+    text.lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#') && !l.starts_with("source"))
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').map(str::trim).collect();
+            let hz = |i: usize| -> f64 { c[i].parse().unwrap_or_else(|_| panic!("{l}")) };
+            (format!("{}/{}", c[0], c[1]), hz(2), hz(3))
+        })
+        .collect()
+}
+
+#[test]
+fn default_codebook_quality_and_vowel_coverage() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("codebooks/default.vtcb");
+    let info = codebook::info(&path).unwrap();
+    let non_converged = info.flag_counts.non_convergence;
+    let text = std::fs::read_to_string(root.join("tests/data/male_vowel_formants.csv")).unwrap();
+    let means = vowel_means(&text);
+    assert_eq!(means.len(), VOWEL_MEANS, "vowel table rows");
+    let targets: Vec<(&str, f64, f64)> =
+        means.iter().map(|(n, a, b)| (n.as_str(), *a, *b)).collect();
+    let cov = codebook::target_coverage(&codebook::read(&path).unwrap(), &targets);
+    assert_eq!(cov.len(), targets.len());
+    let covered = cov
+        .iter()
+        .filter(|c| c.worst_error_pct() <= COVERAGE_WITHIN_PCT)
+        .count();
+    println!(
+        "default codebook: {} of {} valid ({:.1} %), {non_converged} non-converged, \
+         {covered} of {} vowel means within {COVERAGE_WITHIN_PCT} %",
+        info.valid_entries,
+        info.entries,
+        100.0 * info.valid_fraction,
+        cov.len()
+    );
+    assert!(
+        info.valid_fraction >= MIN_DEFAULT_VALID_FRACTION,
+        "valid fraction {:.3}",
+        info.valid_fraction
+    );
+    assert!(
+        non_converged <= MAX_DEFAULT_NON_CONVERGED,
+        "{non_converged} non-converged entries"
+    );
+    assert!(
+        covered >= MIN_DEFAULT_VOWELS_COVERED,
+        "only {covered} of {} vowel means within {COVERAGE_WITHIN_PCT} %",
+        cov.len()
+    );
+}
+
 fn build_bytes(
     fwd: &ModelForward,
     n: u64,
