@@ -9,6 +9,10 @@ use std::path::{Path, PathBuf};
 use vtinv::analysis::testsignal::{steady_vowel, write_wav_16bit, MALE_VOWELS};
 use vtinv::analysis::CSV_HEADER;
 
+/// Each voiced row's F1 against the synthetic /a/'s (Hz): measured at most 0.02 Hz
+/// (session 10; the CSV has 0.01 Hz resolution); was 40 Hz.
+const CSV_F1_TOL_HZ: f64 = 0.1;
+
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("vtinv-analysis-cli-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -57,7 +61,10 @@ fn csv_has_header_and_one_row_per_frame() {
         if r[2] == "1" {
             voiced += 1;
             let f1: f64 = r[3].parse().unwrap();
-            assert!((f1 - 730.0).abs() < 40.0, "{f1}");
+            assert!(
+                (f1 - MALE_VOWELS[2].1.formants_hz[0]).abs() < CSV_F1_TOL_HZ,
+                "{f1}"
+            );
             assert!(!r[1].is_empty());
         } else {
             assert!(r[1].is_empty());
