@@ -236,7 +236,9 @@ record_bytes_of() { "$VTINV" codebook info --json "$1" | grep -o '"record_bytes"
 SUBMIT=$REPO/codebooks/slurm/submit.sh
 
 # ---------------------------------------------------------------- 1. array + merge
-N=160
+# Four warm-start groups of 1024 entries (`ForwardModel::group_size`), one per task: a shard
+# owns whole groups, so a smaller N would leave some tasks with nothing to compute.
+N=4096
 SHARDS=4
 SEED=7
 CB=$T/cb
@@ -252,6 +254,9 @@ log "array $AJ and merge $MJ completed in ${ARRAY_S} s"
 "$VTINV" codebook build --entries $N --seed $SEED --out "$T/ref.vtcb" 2>/dev/null
 cmp "$CB/codebook.vtcb" "$T/ref.vtcb" || fail "merged Slurm codebook differs from the single-process build"
 [ "$(entries_of "$CB/codebook.vtcb")" = $N ] || fail "merged codebook does not hold $N entries"
+# Every task computed its own group: "..., 1024 computed in ...".
+COMPUTED=$(grep -ho '[0-9]* computed in' "$CB"/logs/build-*.out | cut -d' ' -f1 | paste -sd' ')
+[ "$COMPUTED" = "1024 1024 1024 1024" ] || fail "array tasks computed '$COMPUTED' entries, expected 1024 each"
 # Rate of each single-threaded task, as vtinv reports it ("(12.3 entries/s)").
 RATES=$(grep -ho '([0-9.]* entries/s)' "$CB"/logs/build-*.out | tr -d '(' | cut -d' ' -f1 | paste -sd' ')
 log "OK: merged codebook byte-identical to the single build; per-task (1 core) rates: $RATES entries/s"
