@@ -2,15 +2,14 @@
 //!
 //! The shape's sensitivity `dx/da_j` comes from implicit differentiation of the equilibrium
 //! (one sparse Cholesky of the static tangent and one back-substitution per muscle;
-//! [`crate::model::sensitivity`]), with no re-solve of the equilibrium. The formants' sensitivity then follows by central differences of the
-//! cheap area-function → formant map along `dq/da_j` (the OO activation also drives the lip
-//! tube directly, and that enters the same difference). The formants of both sides are
-//! followed from the equilibrium's by a few Muller steps
-//! ([`crate::acoustics::FormantSolver::formants_near`]) instead of the full grid search: on
-//! a 1.2 s excerpt of arctic_a0007 that saved 28 % of the linearisation's instructions
-//! (callgrind), and the
-//! difference is of a smooth map (the grid search's starting triple jumps when a peak crosses
-//! a grid point).
+//! [`crate::model::sensitivity`]), with no re-solve of the equilibrium. The formants'
+//! sensitivity then follows by central differences of the cheap area-function → formant map
+//! along `dx/da_j` (the OO activation also drives the lip tube directly, and that enters the
+//! same difference). The formants of both sides are followed from the equilibrium's by a few
+//! Muller steps ([`crate::acoustics::FormantSolver::formants_near`]) instead of the full grid
+//! search: on a 1.2 s excerpt of arctic_a0007 that saved 28 % of the linearisation's
+//! instructions (callgrind), and the difference is of a smooth map (the grid search's
+//! starting triple jumps when a peak crosses a grid point).
 //!
 //! [`formant_jacobian_by_resolve`] is the slow reference: central differences of the whole
 //! static solve. Tests compare the two.
