@@ -476,6 +476,16 @@ const NEAR_FREQ_TOL_HZ: f64 = 0.05;
 const NEAR_NARROW_HZ: f64 = 150.0;
 const NEAR_WIDE_REL_TOL: f64 = 0.005;
 
+/// How far the followed formant may be from the reference one (Hz): absolute for narrow
+/// resonances, relative for wide ones (bandwidth `bw`).
+fn near_tolerance_hz(reference_hz: f64, bw: f64) -> f64 {
+    if bw < NEAR_NARROW_HZ {
+        NEAR_FREQ_TOL_HZ
+    } else {
+        NEAR_WIDE_REL_TOL * reference_hz
+    }
+}
+
 /// Each section's area scaled by a factor in 1 ± `amplitude` (smoothly varying along the
 /// tract, as the inversion's shape perturbations are).
 fn perturbed(af: &AreaFunction, rng: &mut XorShift, amplitude: f64) -> AreaFunction {
@@ -514,13 +524,8 @@ fn formants_near_a_known_tract_match_the_full_search() {
                 base.frequencies()[k],
                 base.bandwidths()[k],
             );
-            let tol = if bw < NEAR_NARROW_HZ {
-                NEAR_FREQ_TOL_HZ
-            } else {
-                NEAR_WIDE_REL_TOL * b
-            };
             assert!(
-                (a - b).abs() <= tol,
+                (a - b).abs() <= near_tolerance_hz(b, bw),
                 "{file} {v} F{}: started at its own formant {b}, found {a} (B {bw})",
                 k + 1
             );
@@ -541,13 +546,8 @@ fn formants_near_a_known_tract_match_the_full_search() {
                     full.frequencies()[k],
                     full.bandwidths()[k],
                 );
-                let tol = if bw < NEAR_NARROW_HZ {
-                    NEAR_FREQ_TOL_HZ
-                } else {
-                    NEAR_WIDE_REL_TOL * b
-                };
                 assert!(
-                    (a - b).abs() <= tol,
+                    (a - b).abs() <= near_tolerance_hz(b, bw),
                     "{file} {v} ±{amplitude} F{}: near {a} full {b} (B {bw})",
                     k + 1
                 );
