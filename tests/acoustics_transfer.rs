@@ -8,7 +8,7 @@
 use vtinv::acoustics::constants::SOUND_SPEED;
 use vtinv::acoustics::{
     formants, lossless_resonances, spectrum, transfer_function, AreaFunction, FormantSettings,
-    FormantSolver, Losses, Section, SideBranch, TransferSettings, DB_FLOOR,
+    FormantSolver, Formants, Losses, Section, SideBranch, TransferSettings, DB_FLOOR,
 };
 
 /// Uniform tube, lossless: relative tolerance of the quarter-wave resonances (acceptance: 1 %).
@@ -486,6 +486,22 @@ fn near_tolerance_hz(reference_hz: f64, bw: f64) -> f64 {
     }
 }
 
+/// Every frequency of `found` within [`near_tolerance_hz`] of `reference`'s (same count).
+fn assert_near(found: &Formants, reference: &Formants, context: &str) {
+    for k in 0..reference.len() {
+        let (a, b, bw) = (
+            found.frequencies()[k],
+            reference.frequencies()[k],
+            reference.bandwidths()[k],
+        );
+        assert!(
+            (a - b).abs() <= near_tolerance_hz(b, bw),
+            "{context}: F{} found {a}, reference {b} (B {bw})",
+            k + 1
+        );
+    }
+}
+
 /// Each section's area scaled by a factor in 1 ± `amplitude` (smoothly varying along the
 /// tract, as the inversion's shape perturbations are).
 fn perturbed(af: &AreaFunction, rng: &mut XorShift, amplitude: f64) -> AreaFunction {
@@ -518,18 +534,11 @@ fn formants_near_a_known_tract_match_the_full_search() {
             .expect("started at its own formants");
         assert_eq!(same.len(), base.len(), "{file} {v}");
         // The tolerances of the perturbed tracts below (measured at most 0.026 Hz narrow).
-        for k in 0..base.len() {
-            let (a, b, bw) = (
-                same.frequencies()[k],
-                base.frequencies()[k],
-                base.bandwidths()[k],
-            );
-            assert!(
-                (a - b).abs() <= near_tolerance_hz(b, bw),
-                "{file} {v} F{}: started at its own formant {b}, found {a} (B {bw})",
-                k + 1
-            );
-        }
+        assert_near(
+            &same,
+            &base,
+            &format!("{file} {v}, started at its own formants"),
+        );
         for amplitude in [0.01, 0.03, 0.06] {
             let p = perturbed(&af, &mut rng, amplitude);
             let full = solver.formants(&p);
@@ -540,18 +549,11 @@ fn formants_near_a_known_tract_match_the_full_search() {
             if full.len() != base.len() {
                 continue; // the full search met another resonance: not the same question
             }
-            for k in 0..base.len() {
-                let (a, b, bw) = (
-                    near.frequencies()[k],
-                    full.frequencies()[k],
-                    full.bandwidths()[k],
-                );
-                assert!(
-                    (a - b).abs() <= near_tolerance_hz(b, bw),
-                    "{file} {v} ±{amplitude} F{}: near {a} full {b} (B {bw})",
-                    k + 1
-                );
-            }
+            assert_near(
+                &near,
+                &full,
+                &format!("{file} {v} ±{amplitude}, near vs full"),
+            );
             checked += 1;
         }
     }
