@@ -194,3 +194,93 @@ fn affine_correction_is_fitted_on_the_calibration_window_only() {
         assert_eq!(p.frames, times.iter().filter(|&&t| t >= 1.0).count());
     }
 }
+
+/// Three tasks whose estimates are the measurement under one affine map, except task 2, whose
+/// estimate is off by a further 1 mm in y. Leave one task out: tasks 0 and 1 are corrected with
+/// a map fitted on a mixture, task 2 with the exact map of the others, so its corrected error is
+/// exactly its own extra 1 mm. A fit that also used the scored task would pull that below 1 mm.
+#[test]
+fn leave_one_task_out_never_fits_on_the_scored_task() {
+    use vtinv::eval::{
+        leave_one_task_out, Affine, FolderTaskData, Pellet, PelletTrack, ScoreSettings, Txy,
+    };
+    let truth = Affine {
+        a: [[1.02, 0.05], [-0.03, 0.97]],
+        b: [0.12, -0.18],
+    };
+    let times: Vec<f64> = (0..120).map(|i| i as f64 * 0.006866).collect();
+    let mut measured = Vec::new();
+    let mut estimates = Vec::new();
+    for task in 0..3 {
+        let mut m = Txy {
+            times_s: times.clone(),
+            frames: vec![[None; 8]; times.len()],
+        };
+        let mut est = Vec::new();
+        for p in Pellet::TONGUE.iter().copied().chain([Pellet::MNI]) {
+            let k = p.index() as f64 + task as f64;
+            let e: Vec<Option<Point>> = times
+                .iter()
+                .map(|t| {
+                    Some([
+                        -2.0 - 0.8 * k + 0.4 * (3.0 * t + k).sin(),
+                        0.3 * (5.0 * t * (1.0 + 0.1 * k)).cos(),
+                    ])
+                })
+                .collect();
+            for (i, q) in e.iter().enumerate() {
+                let mut q = truth.apply(q.unwrap());
+                if task == 2 && p != Pellet::MNI {
+                    q[1] -= 0.1;
+                }
+                m.frames[i][p.index()] = Some(q);
+            }
+            est.push(PelletTrack {
+                pellet: p,
+                times_s: times.clone(),
+                points: e,
+            });
+        }
+        measured.push(m);
+        estimates.push(est);
+    }
+    let names = ["a", "b", "c"];
+    let data: Vec<FolderTaskData<'_>> = (0..3)
+        .map(|i| FolderTaskData {
+            task: names[i],
+            aligned: &estimates[i],
+            measured: &measured[i],
+        })
+        .collect();
+    let cv = leave_one_task_out(&data, &ScoreSettings::default()).unwrap();
+    assert_eq!(cv.len(), 3);
+    let c = &cv[2];
+    assert_eq!(c.calibration_tasks, 2);
+    assert_eq!(c.calibration_points, 2 * 4 * times.len());
+    for (row, want) in c.a.iter().zip(truth.a) {
+        assert!(
+            (row[0] - want[0]).abs() < 1e-9 && (row[1] - want[1]).abs() < 1e-9,
+            "{c:?}"
+        );
+    }
+    let raw = vtinv::eval::score(&estimates[2], &measured[2], &ScoreSettings::default()).unwrap();
+    for p in &c.scores.pellets {
+        if p.pellet == Pellet::MNI {
+            // Not a tongue pellet: scored as it is (uncorrected).
+            let q = raw
+                .pellets
+                .iter()
+                .find(|q| q.pellet == Pellet::MNI)
+                .unwrap();
+            assert!(p == q && p.rmse_mm > 0.5, "{p:?}");
+        } else {
+            assert!(
+                p.x.rmse_mm < 1e-6 && (p.y.rmse_mm - 1.0).abs() < 1e-6,
+                "{p:?}"
+            );
+        }
+    }
+    // Tasks 0 and 1 are fitted on a mixture that includes task 2: not exact.
+    assert!(cv[0].scores.tongue_mean_rmse_mm.unwrap() > 1e-3);
+    assert!(leave_one_task_out(&data[..1], &ScoreSettings::default()).is_err());
+}

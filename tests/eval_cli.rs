@@ -57,6 +57,10 @@ const MAX_PELLET_RMSE_MM: f64 = 7.0;
 /// catch a regression of the headline figures, not the goal.
 const MIN_OVERALL_MEAN_R: f64 = 0.65;
 const MAX_OVERALL_MEAN_RMSE_MM: f64 = 2.2;
+/// Over the ten tasks, T1-T4 mean RMSE after the tongue-region affine correction fitted on the
+/// other tasks (session 11: 1.76 mm, against 1.88 mm raw; the fitted maps are mostly a shift,
+/// about 1.2 mm forward and 1.8 mm down).
+const MAX_CORRECTED_MEAN_RMSE_MM: f64 = 2.0;
 /// Mean distance of a tongue pellet to the estimated tongue outline on tp001, mm (session 10:
 /// 0.48-1.34 mm; over the ten tasks at most 2.0 mm).
 const MAX_OUTLINE_MEAN_MM: f64 = 5.0;
@@ -472,6 +476,24 @@ fn speaker_folder_gives_a_table_with_every_task() {
     assert!(
         stdout.contains(&format!("mean r {mean_r:.3}")),
         "summary line and JSON agree: {stdout}"
+    );
+    // The cross-validated tongue correction: each task fitted on the nine others, never on
+    // itself (tests/eval_align.rs checks that), and reported next to the raw scores.
+    let mut cv_rmse = 0.0;
+    for e in all {
+        let cv = &e["cross_validated"];
+        assert_eq!(cv["calibration_tasks"], TASKS.len() - 1, "{cv}");
+        assert!(cv["calibration_points"].as_u64().unwrap() > 100, "{cv}");
+        cv_rmse += cv["scores"]["tongue_mean_rmse_mm"].as_f64().unwrap() / TASKS.len() as f64;
+    }
+    eprintln!("cross-validated correction: mean RMSE {cv_rmse:.2} mm (raw {mean_rmse:.2} mm)");
+    assert!(
+        cv_rmse <= MAX_CORRECTED_MEAN_RMSE_MM,
+        "corrected mean RMSE {cv_rmse:.2} mm"
+    );
+    assert!(
+        stdout.contains("leave one task out") && stdout.contains(&format!("{cv_rmse:.2} mm")),
+        "{stdout}"
     );
     // The tasks run in parallel, each with its own inversion: one thread gives the same
     // table and report, byte for byte.

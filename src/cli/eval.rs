@@ -398,6 +398,21 @@ fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(super::Outputs, String), Erro
             list.join("; ")
         )));
     }
+    // The cross-validated correction (leave one task out) needs a second task to fit on.
+    if evals.len() >= 2 {
+        let data: Vec<vtinv::eval::FolderTaskData<'_>> = evals
+            .iter()
+            .map(|e| vtinv::eval::FolderTaskData {
+                task: &e.task,
+                aligned: &e.aligned,
+                measured: &e.measured,
+            })
+            .collect();
+        let cv = vtinv::eval::leave_one_task_out(&data, &EvalSettings::default().score)?;
+        for (ev, c) in evals.iter_mut().zip(cv) {
+            ev.cross_validated = Some(c);
+        }
+    }
     for ev in &evals {
         for w in &ev.warnings {
             eprintln!("warning: {w}");
@@ -492,14 +507,20 @@ fn summary_text(dir: &Path, evals: &[Evaluation], skipped: &[(String, String)]) 
     if !skipped.is_empty() {
         outln!(text, "  skipped (not scored): {}", skipped.len());
     }
-    outln!(text, "  task        T1-T4 mean r   mean RMSE (mm)");
+    outln!(
+        text,
+        "  task        T1-T4 mean r   mean RMSE (mm)   corrected: mean r   mean RMSE (mm)"
+    );
     for e in evals {
+        let cv = e.cross_validated.as_ref().map(|c| &c.scores);
         outln!(
             text,
-            "  {:<10}  {:>12}   {:>14}",
+            "  {:<10}  {:>12}   {:>14}   {:>17}   {:>14}",
             e.task,
             fmt_opt(e.scores.tongue_mean_r, 3),
-            fmt_opt(e.scores.tongue_mean_rmse_mm, 2)
+            fmt_opt(e.scores.tongue_mean_rmse_mm, 2),
+            fmt_opt(cv.and_then(|s| s.tongue_mean_r), 3),
+            fmt_opt(cv.and_then(|s| s.tongue_mean_rmse_mm), 2)
         );
     }
     let mean = |f: &dyn Fn(&Evaluation) -> Option<f64>| {
@@ -512,6 +533,23 @@ fn summary_text(dir: &Path, evals: &[Evaluation], skipped: &[(String, String)]) 
         fmt_opt(mean(&|e| e.scores.tongue_mean_r), 3),
         fmt_opt(mean(&|e| e.scores.tongue_mean_rmse_mm), 2)
     );
+    let corrected: Vec<&vtinv::eval::CrossValidatedScore> = evals
+        .iter()
+        .filter_map(|e| e.cross_validated.as_ref())
+        .collect();
+    if corrected.len() == evals.len() {
+        let m = |f: &dyn Fn(&vtinv::eval::CrossValidatedScore) -> Option<f64>| {
+            let v: Vec<f64> = corrected.iter().filter_map(|c| f(c)).collect();
+            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+        };
+        outln!(
+            text,
+            "  with the tongue-region affine correction fitted on the other tasks (leave one \
+             task out): mean r {}, mean RMSE {} mm",
+            fmt_opt(m(&|c| c.scores.tongue_mean_r), 3),
+            fmt_opt(m(&|c| c.scores.tongue_mean_rmse_mm), 2)
+        );
+    }
     for (task, why) in skipped {
         outln!(text, "  {task:<10}  skipped: {why}");
     }

@@ -12,6 +12,8 @@
 //! - [`align`]: similarity transform (scale, rotation, translation) from vtinv's speaker to the
 //!   recorded one, fitted to the palate outline (optionally the pharyngeal wall); optional
 //!   affine correction of the tongue region fitted on a calibration window only.
+//! - [`calibrate`]: that correction cross-validated over a speaker folder (fitted on the other
+//!   tasks, leave one task out).
 //! - [`mod@score`]: resampling estimates to the XRMB frame times, RMSE / Pearson r / Euclidean
 //!   distance per pellet, pellet-to-outline distances.
 //! - [`run`]: one inversion against one task (speaker alignment, scores, report, CSV table),
@@ -19,6 +21,7 @@
 //! - [`fixture`]: synthetic XRMB-format fixtures (no real XRMB data may be committed).
 
 pub mod align;
+pub mod calibrate;
 pub mod fixture;
 pub mod run;
 pub mod score;
@@ -28,6 +31,7 @@ pub use align::{
     align_palate, fit_affine, fit_affine_correction, fit_similarity, Affine, AlignSettings,
     Alignment, Similarity,
 };
+pub use calibrate::{leave_one_task_out, CrossValidatedScore, FolderTaskData};
 pub use fixture::{synth_txy, write_fixture, FixtureOptions, FixturePaths};
 pub use run::{
     evaluate, folder_tasks, format_csv, matching_wav, model_palate, split_midsagittal_wall,

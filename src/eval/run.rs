@@ -12,7 +12,10 @@
 //!   (model frame) is then mapped into the recorded frame with this transform before scoring.
 //!   Without `PAL.DAT` the estimate is scored in the model frame as is (vtinv's frame is the
 //!   XRMB one: origin at the upper incisor tip, x anterior along the occlusal plane, y up).
-//! - **Nothing else is fitted**: no affine correction of the tongue region, no time offset.
+//! - **Nothing else is fitted** for a task on its own: no affine correction of the tongue
+//!   region, no time offset. Over a speaker folder (`eval --dir`) each task is *also* scored
+//!   after a tongue-region affine correction fitted on the other tasks only
+//!   ([`super::calibrate`], leave one task out), reported next to the uncorrected scores.
 //!   Estimates are resampled linearly to the XRMB frame times ([`mod@super::score`]) and
 //!   only the frames where both exist are scored (so different durations score the overlap).
 //!
@@ -275,6 +278,10 @@ pub struct Evaluation {
     pub outline_note: Option<String>,
     /// Problems that did not stop the scoring (e.g. different durations).
     pub warnings: Vec<String>,
+    /// Scores after the tongue-region affine correction fitted on the *other* tasks of a
+    /// speaker folder ([`super::calibrate`]); `None` for a single task.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cross_validated: Option<super::calibrate::CrossValidatedScore>,
     /// Frame times of the measured file, s.
     #[serde(skip)]
     pub measured: Txy,
@@ -437,6 +444,7 @@ pub fn evaluate(
         outline_distances: outline_distances_mm,
         outline_note,
         warnings,
+        cross_validated: None,
         measured: measured.clone(),
         aligned,
     })
