@@ -268,6 +268,43 @@ fn real_speech_is_thread_independent_and_physiological() {
         assert!(f["max_volume_error"].as_f64().unwrap() < MAX_VOLUME_ERROR);
     }
     assert!(!spec.antagonists.is_empty() && spec.ranges.iter().any(|r| r[1] < 1.0));
+    // The summary's tongue-speed figures are those of the frames it reports: recomputed here
+    // from the JSON points (mean T1-T4 displacement between consecutive static frames).
+    let frames = r["frames"].as_array().unwrap();
+    let point = |f: &serde_json::Value, n: &str| -> [f64; 2] {
+        let p = f["points_mm"][n].as_array().unwrap();
+        [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]
+    };
+    let speeds: Vec<f64> = frames
+        .windows(2)
+        .filter(|w| w[0]["source"] == "static" && w[1]["source"] == "static")
+        .map(|w| {
+            let mm = ["T1", "T2", "T3", "T4"]
+                .iter()
+                .map(|n| {
+                    let (a, b) = (point(&w[0], n), point(&w[1], n));
+                    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+                })
+                .sum::<f64>()
+                / 4.0;
+            0.1 * mm / (w[1]["time_s"].as_f64().unwrap() - w[0]["time_s"].as_f64().unwrap())
+        })
+        .collect();
+    assert!(speeds.len() > 50);
+    let limit = vtinv::inverse::output::IMPLAUSIBLE_TONGUE_SPEED_CM_S;
+    assert_eq!(
+        r["summary"]["fast_tongue_transitions"].as_u64().unwrap() as usize,
+        speeds.iter().filter(|&&v| v > limit).count()
+    );
+    let max = speeds.iter().copied().fold(0.0, f64::max);
+    let reported = r["summary"]["max_tongue_speed_cm_s"].as_f64().unwrap();
+    assert!((reported - max).abs() <= 1e-9 * max, "{reported} vs {max}");
+    // Most of the static trajectory moves at speeds a tongue can (session 11, the whole
+    // recording: 10 of 187 transitions above 50 cm/s, at most 100 cm/s).
+    assert!(
+        speeds.iter().filter(|&&v| v > limit).count() * 10 < speeds.len(),
+        "{speeds:?}"
+    );
 }
 
 /// Session-7 audit: a voiced but extremely faint recording (about 1e-41 of full scale)

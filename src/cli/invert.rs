@@ -288,6 +288,17 @@ fn summary(inv: &Inversion, input: &Path, duration_s: f64) -> String {
             s.max_jaw_through_teeth_mm
         );
     }
+    if s.fast_tongue_transitions > 0 {
+        outln!(
+            text,
+            "  static tongue faster than {:.0} cm/s between {} pairs of consecutive frames (up to \
+             {:.0} cm/s): the static frames are fitted one by one to the measured formants, \
+             the dynamic re-simulation is the physically possible trajectory",
+            vtinv::inverse::output::IMPLAUSIBLE_TONGUE_SPEED_CM_S,
+            s.fast_tongue_transitions,
+            s.max_tongue_speed_cm_s
+        );
+    }
     if let Some(n) = s.dynamic_jaw_through_teeth_frames.filter(|&n| n > 0) {
         outln!(
             text,

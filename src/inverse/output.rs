@@ -100,7 +100,48 @@ pub struct InversionSummary {
     /// above [`JAW_THROUGH_TEETH_REPORT_MM`]), and the largest closure of any (mm).
     pub jaw_through_teeth_frames: usize,
     pub max_jaw_through_teeth_mm: f64,
+    /// Pairs of consecutive static frames between which the tongue (mean displacement of
+    /// T1-T4) moves faster than [`IMPLAUSIBLE_TONGUE_SPEED_CM_S`], and the largest such speed
+    /// of any pair (cm/s). The static frames are independent equilibria that follow the
+    /// measured formants; where those jump (tracker errors, consonant releases) the static
+    /// tongue can jump too. The dynamic re-simulation is the physically possible trajectory.
+    pub fast_tongue_transitions: usize,
+    pub max_tongue_speed_cm_s: f64,
     pub note: Option<String>,
+}
+
+/// Tongue speed (cm/s, mean of T1-T4 between consecutive static frames) above which the
+/// summary counts a transition as implausible: 5 mm per 10 ms frame. Peak tongue speeds
+/// measured in speech are of the order of 10-30 cm/s, so this flags only clear artefacts of
+/// the per-frame inversion, not fast speech.
+pub const IMPLAUSIBLE_TONGUE_SPEED_CM_S: f64 = 50.0;
+
+/// Speeds (cm/s) of the mean T1-T4 displacement between consecutive static frames.
+pub fn static_tongue_speeds_cm_s(frames: &[InversionFrame]) -> Vec<f64> {
+    let tongue = |f: &InversionFrame| -> Option<Vec<[f64; 2]>> {
+        let p = f.points_mm.as_ref()?;
+        ["T1", "T2", "T3", "T4"]
+            .iter()
+            .map(|n| p.get(*n).copied())
+            .collect()
+    };
+    frames
+        .windows(2)
+        .filter(|w| w[0].source == Source::Static && w[1].source == Source::Static)
+        .filter_map(|w| {
+            let (a, b) = (tongue(&w[0])?, tongue(&w[1])?);
+            let dt = w[1].time_s - w[0].time_s;
+            (dt > 0.0).then(|| {
+                let mean_mm = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(p, q)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt())
+                    .sum::<f64>()
+                    / 4.0;
+                0.1 * mean_mm / dt
+            })
+        })
+        .collect()
 }
 
 /// The whole result.
@@ -318,6 +359,7 @@ pub fn assemble(
         .filter(|&d| d > JAW_THROUGH_TEETH_REPORT_MM)
         .collect();
     let usable_frames = track.frames.iter().filter(|f| usable(f)).count();
+    let speeds = static_tongue_speeds_cm_s(&frames);
     let note = if voiced == 0 {
         Some("no voiced frames: nothing to invert (the recording is silent or unvoiced)".into())
     } else if usable_frames == 0 {
@@ -352,6 +394,11 @@ pub fn assemble(
             elapsed_s: 0.0,
             formant_scale: 1.0,
             jaw_through_teeth_frames: through.len(),
+            fast_tongue_transitions: speeds
+                .iter()
+                .filter(|&&v| v > IMPLAUSIBLE_TONGUE_SPEED_CM_S)
+                .count(),
+            max_tongue_speed_cm_s: speeds.iter().copied().fold(0.0, f64::max),
             max_jaw_through_teeth_mm: frames
                 .iter()
                 .filter_map(|f| f.jaw_through_teeth_mm)
