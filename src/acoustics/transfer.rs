@@ -975,7 +975,7 @@ const NEAR_START_HZ: f64 = 10.0;
 const NEAR_STEPS: usize = 4;
 
 impl FormantSolver {
-    /// The formants of `af` by [`NEAR_STEPS`] Muller steps started at `start_hz`, the formant
+    /// The formants of `af` by `NEAR_STEPS` (4) Muller steps started at `start_hz`, the formant
     /// frequencies of a nearby tract (`af` a small perturbation of it), without the coarse
     /// grid scan of [`FormantSolver::formants`]: a fraction of its cost. Each root is followed
     /// from its own start, so a formant is never swapped for a neighbour, and the result is a

@@ -6,7 +6,7 @@
 //! * Its **muscle workspace** is the set of muscle vectors v_i: the displacement of the point
 //!   under a unit activation of muscle i alone, from the static equilibrium of the model (so it
 //!   is computed once per speaker and model version, and cached).
-//! * When the targets change, the **hold** activation is solved (see [`hold`]): the bounded,
+//! * When the targets change, the **hold** activation is solved (see [`hold_activation`]): the bounded,
 //!   antagonist-free activations that statically put the points on their targets, or on the
 //!   nearest reachable points, which the controller then aims at (so an unreachable target
 //!   ends at the nearest reachable point instead of winding the controller up).

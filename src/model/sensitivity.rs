@@ -15,7 +15,7 @@ use super::assembly::{MatrixValues, SpdSolver};
 use super::forces::Tangent;
 use super::{Model, ModelError, V3};
 
-/// Reusable buffers of [`EquilibriumSensitivity::compute`] for one model (one per thread).
+/// Reusable buffers of [`EquilibriumSensitivity::factorise`] for one model (one per thread).
 pub struct SensitivityWorkspace {
     matrix: MatrixValues,
     solver: SpdSolver,
