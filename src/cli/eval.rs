@@ -533,21 +533,16 @@ fn summary_text(dir: &Path, evals: &[Evaluation], skipped: &[(String, String)]) 
         fmt_opt(mean(&|e| e.scores.tongue_mean_r), 3),
         fmt_opt(mean(&|e| e.scores.tongue_mean_rmse_mm), 2)
     );
-    let corrected: Vec<&vtinv::eval::CrossValidatedScore> = evals
-        .iter()
-        .filter_map(|e| e.cross_validated.as_ref())
-        .collect();
-    if corrected.len() == evals.len() {
-        let m = |f: &dyn Fn(&vtinv::eval::CrossValidatedScore) -> Option<f64>| {
-            let v: Vec<f64> = corrected.iter().filter_map(|c| f(c)).collect();
-            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-        };
+    if evals.iter().all(|e| e.cross_validated.is_some()) {
+        fn cv(e: &Evaluation) -> Option<&vtinv::eval::ScoreReport> {
+            e.cross_validated.as_ref().map(|c| &c.scores)
+        }
         outln!(
             text,
             "  with the tongue-region affine correction fitted on the other tasks (leave one \
              task out): mean r {}, mean RMSE {} mm",
-            fmt_opt(m(&|c| c.scores.tongue_mean_r), 3),
-            fmt_opt(m(&|c| c.scores.tongue_mean_rmse_mm), 2)
+            fmt_opt(mean(&|e| cv(e).and_then(|s| s.tongue_mean_r)), 3),
+            fmt_opt(mean(&|e| cv(e).and_then(|s| s.tongue_mean_rmse_mm)), 2)
         );
     }
     for (task, why) in skipped {

@@ -473,16 +473,27 @@ pub fn fit_affine_correction(
         window_s: Some(calibration_s),
         ..*settings
     };
+    let (src, dst) = tongue_point_pairs(estimates, measured, &cal)?;
+    fit_affine(&src, &dst)
+}
+
+/// Estimated and measured T1-T4 positions paired frame by frame (cm), all tongue pellets
+/// together, at the frames `settings` scores: what the tongue-region correction is fitted on.
+pub(crate) fn tongue_point_pairs(
+    estimates: &[PelletTrack],
+    measured: &Txy,
+    settings: &ScoreSettings,
+) -> Result<(Vec<Point>, Vec<Point>), EvalError> {
     let mut src = Vec::new();
     let mut dst = Vec::new();
     for tr in estimates
         .iter()
         .filter(|t| Pellet::TONGUE.contains(&t.pellet))
     {
-        for (e, m) in paired_frames(tr, measured, &cal)? {
+        for (e, m) in paired_frames(tr, measured, settings)? {
             src.push(e);
             dst.push(m);
         }
     }
-    fit_affine(&src, &dst)
+    Ok((src, dst))
 }

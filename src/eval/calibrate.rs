@@ -12,8 +12,8 @@
 
 use serde::Serialize;
 
-use super::align::{fit_affine, Affine};
-use super::score::{paired_frames, score, ScoreReport, ScoreSettings};
+use super::align::{fit_affine, tongue_point_pairs, Affine};
+use super::score::{score, ScoreReport, ScoreSettings};
 use super::xrmb::{Pellet, PelletTrack, Point, Txy};
 use super::EvalError;
 
@@ -40,28 +40,7 @@ pub struct FolderTaskData<'a> {
     pub measured: &'a Txy,
 }
 
-/// Estimated and measured positions, paired frame by frame (cm).
-type PointPairs = (Vec<Point>, Vec<Point>);
-
-fn tongue_pairs(
-    task: &FolderTaskData<'_>,
-    settings: &ScoreSettings,
-) -> Result<PointPairs, EvalError> {
-    let mut src = Vec::new();
-    let mut dst = Vec::new();
-    for tr in task
-        .aligned
-        .iter()
-        .filter(|t| Pellet::TONGUE.contains(&t.pellet))
-    {
-        for (e, m) in paired_frames(tr, task.measured, settings)? {
-            src.push(e);
-            dst.push(m);
-        }
-    }
-    Ok((src, dst))
-}
-
+/// The tracks with the tongue pellets mapped by `map` (jaw and lips as they are).
 fn corrected(tracks: &[PelletTrack], map: &Affine) -> Vec<PelletTrack> {
     tracks
         .iter()
@@ -92,9 +71,9 @@ pub fn leave_one_task_out(
             tasks.len()
         )));
     }
-    let pairs: Vec<PointPairs> = tasks
+    let pairs: Vec<(Vec<Point>, Vec<Point>)> = tasks
         .iter()
-        .map(|e| tongue_pairs(e, settings))
+        .map(|t| tongue_point_pairs(t.aligned, t.measured, settings))
         .collect::<Result<_, _>>()?;
     let mut out = Vec::with_capacity(tasks.len());
     for (i, task) in tasks.iter().enumerate() {
