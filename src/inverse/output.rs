@@ -102,8 +102,8 @@ pub struct InversionSummary {
     pub max_jaw_through_teeth_mm: f64,
     /// Pairs of consecutive static frames between which the tongue (mean displacement of
     /// T1-T4) moves faster than [`IMPLAUSIBLE_TONGUE_SPEED_CM_S`], and the largest such speed
-    /// of any pair (cm/s). The static frames are independent equilibria that follow the
-    /// measured formants; where those jump (tracker errors, consonant releases) the static
+    /// of any pair (cm/s). Each static frame is fitted to its own measured formants, with only
+    /// a weak continuity term; where those jump (tracker errors, consonant releases) the static
     /// tongue can jump too. The dynamic re-simulation is the physically possible trajectory.
     pub fast_tongue_transitions: usize,
     pub max_tongue_speed_cm_s: f64,
