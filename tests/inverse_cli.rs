@@ -142,25 +142,26 @@ fn outputs_follow_the_documented_format() {
     assert!((info.duration_s() - 0.5).abs() < 0.02);
 }
 
+/// `vtinv invert ARGS --out OUT --quiet`, which must succeed; its result JSON with the wall
+/// time removed (the one field allowed to differ between runs).
+fn invert_result(args: &[&str], out: &Path) -> serde_json::Value {
+    let mut full = vec!["invert"];
+    full.extend_from_slice(args);
+    full.extend_from_slice(&["--out", s(out), "--quiet"]);
+    let o = vtinv(&full);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut v = json(out);
+    v["summary"]["elapsed_s"] = serde_json::Value::Null;
+    v
+}
+
 #[test]
 fn result_does_not_depend_on_the_thread_count() {
     let dir = temp_dir("threads");
     let mut outs = Vec::new();
     for n in ["1", "2"] {
         let out = dir.join(format!("r{n}.json"));
-        let o = vtinv(&[
-            "invert",
-            s(&vowel()),
-            "--out",
-            s(&out),
-            "--threads",
-            n,
-            "--quiet",
-        ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let mut v = json(&out);
-        // Wall time is the one field allowed to differ.
-        v["summary"]["elapsed_s"] = serde_json::Value::Null;
+        let v = invert_result(&[s(&vowel()), "--threads", n], &out);
         outs.push(serde_json::to_string(&v).unwrap());
     }
     assert!(outs[0] == outs[1], "results differ between 1 and 2 threads");
@@ -197,20 +198,7 @@ fn real_speech_is_thread_independent_and_physiological() {
             dir.join(format!("r{n}.json")),
             dir.join(format!("r{n}.txy")),
         );
-        let o = vtinv(&[
-            "invert",
-            s(&wav),
-            "--out",
-            s(&out),
-            "--txy",
-            s(&txy),
-            "--threads",
-            n,
-            "--quiet",
-        ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let mut v = json(&out);
-        v["summary"]["elapsed_s"] = serde_json::Value::Null;
+        let v = invert_result(&[s(&wav), "--txy", s(&txy), "--threads", n], &out);
         outs.push((
             serde_json::to_string(&v).unwrap(),
             std::fs::read(&txy).unwrap(),
