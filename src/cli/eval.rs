@@ -408,9 +408,15 @@ fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(super::Outputs, String), Erro
                 measured: &e.measured,
             })
             .collect();
-        let cv = vtinv::eval::leave_one_task_out(&data, &EvalSettings::default().score)?;
-        for (ev, c) in evals.iter_mut().zip(cv) {
-            ev.cross_validated = Some(c);
+        // The raw scores stand on their own: a correction that cannot be fitted (too few
+        // tongue frames in the other tasks) is left out with a warning, not an error.
+        match vtinv::eval::leave_one_task_out(&data, &EvalSettings::default().score) {
+            Ok(cv) => {
+                for (ev, c) in evals.iter_mut().zip(cv) {
+                    ev.cross_validated = Some(c);
+                }
+            }
+            Err(e) => eprintln!("warning: no cross-validated tongue correction: {e}"),
         }
     }
     for ev in &evals {
