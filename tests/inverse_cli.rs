@@ -454,28 +454,31 @@ fn bad_input_exits_2_without_output() {
     }
 }
 
+/// `vtinv invert corpora/arctic_a0007.wav --dynamic-iterations 0 EXTRA --out OUT`, which must
+/// succeed: its result and its stdout.
+fn invert_arctic_static(out: &Path, extra: &[&str]) -> (serde_json::Value, String) {
+    let speech = Path::new(env!("CARGO_MANIFEST_DIR")).join("corpora/arctic_a0007.wav");
+    let mut args = vec![
+        "invert",
+        s(&speech),
+        "--dynamic-iterations",
+        "0",
+        "--out",
+        s(out),
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    let o = vtinv(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    (json(out), String::from_utf8_lossy(&o.stdout).into_owned())
+}
+
 #[test]
 fn the_jaw_stays_out_of_the_teeth_unless_allowed() {
     // arctic_a0007: with the jaw allowed through the teeth (as the mechanical model lets it),
     // the inversion puts it there in about half of the frames (README, "Known defect").
     let dir = temp_dir("teeth");
-    let speech = Path::new(env!("CARGO_MANIFEST_DIR")).join("corpora/arctic_a0007.wav");
-    let run = |extra: &[&str], name: &str| -> (serde_json::Value, String) {
-        let out = dir.join(name);
-        let mut args = vec![
-            "invert",
-            s(&speech),
-            "--dynamic-iterations",
-            "0",
-            "--out",
-            s(&out),
-            "--quiet",
-        ];
-        args.extend_from_slice(extra);
-        let o = vtinv(&args);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        (json(&out), String::from_utf8_lossy(&o.stdout).into_owned())
-    };
+    let run = |extra: &[&str], name: &str| invert_arctic_static(&dir.join(name), extra);
     let deepest = |r: &serde_json::Value| -> f64 {
         r["frames"]
             .as_array()
@@ -542,4 +545,130 @@ fn automatic_ceiling_and_scale_stay_in_their_ranges() {
             expect,
         );
     }
+}
+
+/// ARPAbet vowels, written out here independently of `vtinv::analysis::labels`.
+const VOWELS: [&str; 19] = [
+    "aa", "ae", "ah", "ao", "aw", "ax", "axr", "ay", "eh", "er", "ey", "ih", "ix", "iy", "ow",
+    "oy", "uh", "uw", "ux",
+];
+
+/// The shipped labels beside arctic_a0007.wav are found without being named. Their vowel
+/// figures are the mean misfit over the static frames inside vowel segments, recomputed here
+/// from the frames of the result.
+#[test]
+fn labels_beside_the_recording_give_the_vowel_misfit() {
+    let (r, stdout) = invert_arctic_static(&temp_dir("labels").join("r.json"), &[]);
+    assert!(
+        stdout.contains("vowel frames (") && stdout.contains("arctic_a0007.lab"),
+        "{stdout}"
+    );
+    let labelled = &r["summary"]["labelled"];
+    assert!(labelled["labels"]
+        .as_str()
+        .unwrap()
+        .ends_with("arctic_a0007.lab"));
+    let mut sum = [0.0; 4];
+    let mut n = 0;
+    for f in r["frames"].as_array().unwrap() {
+        let phone = f["phone"].as_str().map(|p| p.to_lowercase());
+        if f["source"] != "static" || !phone.is_some_and(|p| VOWELS.contains(&p.as_str())) {
+            continue;
+        }
+        n += 1;
+        for (k, acc) in sum.iter_mut().enumerate() {
+            let model = f["formants_model_hz"][k].as_f64().unwrap();
+            let measured = f["formants_measured_hz"][k].as_f64().unwrap();
+            *acc += 100.0 * (model - measured).abs() / measured;
+        }
+    }
+    // Premise: the labels mark most of the sentence's voiced frames as vowels.
+    assert!(n > 100, "{n} vowel frames");
+    assert_eq!(labelled["vowel_frames"].as_u64().unwrap(), n as u64);
+    for (k, acc) in sum.iter().enumerate() {
+        let reported = labelled["vowel_mean_formant_error_pct"][k]
+            .as_f64()
+            .unwrap();
+        assert!((reported - acc / n as f64).abs() < 1e-9, "F{}", k + 1);
+    }
+    assert!(labelled["vowel_dynamic_mean_formant_error_pct"].is_null());
+    // The per-phone list adds up to the static frames that have a phone.
+    let per_phone: u64 = labelled["phones"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["frames"].as_u64().unwrap())
+        .sum();
+    assert_eq!(per_phone, r["summary"]["refined_frames"].as_u64().unwrap());
+    // A frame's phone is the label of its time: "see" (1.61-1.75 s), before speech a pause.
+    let phone_near = |t: f64| -> String {
+        r["frames"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .min_by(|a, b| {
+                let d = |f: &serde_json::Value| (f["time_s"].as_f64().unwrap() - t).abs();
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap()["phone"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(phone_near(1.70), "iy");
+    assert_eq!(phone_near(0.20), "pau");
+}
+
+/// A label file beside the WAV that is broken stops the run before any output (the message
+/// names it and its line); `--no-labels` ignores it, `--labels` names another.
+#[test]
+fn broken_labels_are_refused_and_can_be_ignored() {
+    let dir = temp_dir("badlabels");
+    let wav = dir.join("v.wav");
+    std::fs::copy(vowel(), &wav).unwrap();
+    std::fs::write(dir.join("v.lab"), "#\n0.1 125 pau\nxyz 125 aa\n").unwrap();
+    let out = dir.join("r.json");
+    assert_fails_cleanly(
+        &["invert", s(&wav), "--out", s(&out), "--quiet"],
+        &out,
+        "v.lab, line 3",
+    );
+    assert_fails_cleanly(
+        &[
+            "invert",
+            s(&wav),
+            "--labels",
+            s(&dir.join("none.lab")),
+            "--out",
+            s(&out),
+        ],
+        &out,
+        "none.lab",
+    );
+    assert_fails_cleanly(
+        &[
+            "invert",
+            s(&wav),
+            "--labels",
+            s(&wav),
+            "--no-labels",
+            "--out",
+            s(&out),
+        ],
+        &out,
+        "--no-labels",
+    );
+    let ignored = invert_result(&[s(&wav), "--no-labels", "--dynamic-iterations", "0"], &out);
+    assert!(ignored["summary"].get("labelled").is_none());
+    assert!(ignored["frames"][0].get("phone").is_none());
+    let good = dir.join("good.lab");
+    std::fs::write(&good, "0.6 125 aa\n").unwrap();
+    let named = invert_result(
+        &[s(&wav), "--labels", s(&good), "--dynamic-iterations", "0"],
+        &out,
+    );
+    let l = &named["summary"]["labelled"];
+    assert_eq!(l["labels"], s(&good));
+    assert_eq!(l["vowel_frames"], named["summary"]["refined_frames"]);
+    assert_eq!(l["phones"][0]["phone"], "aa");
 }

@@ -1167,3 +1167,71 @@ proptest! {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Phone labels (Festival .lab)
+
+fn lab_text() -> impl Strategy<Value = String> {
+    let phone = proptest::sample::select(&["pau", "aa", "IY1", "n", "ssil", "ax0"][..]);
+    (
+        any::<bool>(),
+        proptest::collection::vec((0.0f64..0.3, phone), 1..10),
+    )
+        .prop_map(|(header, segs)| {
+            let mut t = if header {
+                "separator ;\nnfields 1\n#\n".to_string()
+            } else {
+                String::new()
+            };
+            let mut end = 0.0;
+            for (d, p) in segs {
+                end += d;
+                t.push_str(&format!("{end:.4} 125 {p}\n"));
+            }
+            t
+        })
+}
+
+/// What a label parse accepted is contiguous, in time order, finite, from 0 s.
+fn check_labels(text: &str) -> Result<(), TestCaseError> {
+    use vtinv::analysis::PhoneLabels;
+    if let Ok(l) = PhoneLabels::parse(text, Path::new("f.lab")) {
+        prop_assert!(!l.segments.is_empty());
+        prop_assert_eq!(l.segments[0].start_s, 0.0);
+        for w in l.segments.windows(2) {
+            prop_assert_eq!(w[0].end_s, w[1].start_s);
+        }
+        for s in &l.segments {
+            prop_assert!(s.end_s.is_finite() && s.start_s <= s.end_s && !s.phone.is_empty());
+        }
+        // Every time inside the labels finds a segment that holds it.
+        let t = 0.5 * l.end_s();
+        if let Some(s) = l.segment_at(t) {
+            prop_assert!(s.start_s <= t && t < s.end_s);
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(config(500))]
+
+    #[test]
+    fn labels_valid_text_is_read(text in lab_text()) {
+        use vtinv::analysis::PhoneLabels;
+        let l = PhoneLabels::parse(&text, Path::new("v.lab")).unwrap();
+        let segments = text.lines().filter(|l| l.split_whitespace().count() == 3).count();
+        prop_assert_eq!(l.segments.len(), segments);
+        check_labels(&text)?;
+    }
+
+    #[test]
+    fn labels_mutations_never_panic(text in lab_text(), muts in text_mutations()) {
+        check_labels(&mutate_text(text, &muts))?;
+    }
+
+    #[test]
+    fn labels_random_bytes_never_panic(b in proptest::collection::vec(any::<u8>(), 0..300)) {
+        check_labels(&String::from_utf8_lossy(&b))?;
+    }
+}

@@ -9,6 +9,9 @@
 //!    `round(2 * max_formant_hz)` and feeds the frame engine, which emits [`Frame`]s in order
 //!    with memory bounded by one window plus the tracker lag (1 s by default).
 //!
+//! Phone labels of a recording (Festival `.lab`, which phone is spoken when) are read by
+//! [`labels`]; the inversion uses them to report its misfit over the vowel frames.
+//!
 //! # Conventions
 //! - Units: Hz and seconds. A frame's time is the **centre** of its windows. Frames follow
 //!   Praat: `n = floor((D - 2 L) / step) + 1` frames (D duration, L window length), centred as
@@ -34,6 +37,7 @@
 pub mod ceiling;
 pub mod engine;
 pub mod formant;
+pub mod labels;
 pub mod lpc;
 pub mod pitch;
 pub mod plot;
@@ -48,6 +52,7 @@ use std::path::{Path, PathBuf};
 
 pub use ceiling::{analyse_with_chosen_ceiling, CeilingChoice, CeilingSearch};
 pub use formant::{FormantSettings, TrackerSettings, TRACKS};
+pub use labels::{is_vowel, PhoneLabels};
 pub use pitch::PitchSettings;
 pub use wav::{probe_wav, AudioInfo, ChannelSelect, SampleKind, WavSource};
 
@@ -108,6 +113,8 @@ pub enum AnalysisError {
     },
     #[error("invalid analysis settings: {0}")]
     InvalidSettings(String),
+    #[error(transparent)]
+    Labels(#[from] labels::LabelError),
     #[error("resampling failed: {0}")]
     Resample(String),
 }

@@ -6,7 +6,7 @@ use std::time::Instant;
 use vtinv::acoustics::{
     encode_wav, normalize_peak, synthesize, AreaFunction, Section, SynthesisSettings,
 };
-use vtinv::analysis::{AnalysisSettings, ChannelSelect};
+use vtinv::analysis::{AnalysisError, AnalysisSettings, ChannelSelect, PhoneLabels};
 use vtinv::codebook::{self, Codebook, ModelForward};
 use vtinv::eval::fixture::{synth_txy, FixtureOptions};
 use vtinv::eval::xrmb::{format_txy, Pellet, PelletTrack};
@@ -14,6 +14,10 @@ use vtinv::inverse::{self, Inversion, InversionSettings, Problem, Source};
 use vtinv::model::render;
 use vtinv::svg::{Panel, Svg};
 use vtinv::Error;
+
+/// How far (s) the end of the labels may be from the end of the recording before `invert`
+/// warns that they may belong to another recording.
+const LABEL_END_TOLERANCE_S: f64 = 0.1;
 
 /// The default codebook, embedded at build time (`codebooks/default.vtcb`), so the binary
 /// needs no data files.
@@ -82,9 +86,28 @@ pub struct InvertArgs {
     /// defect"). The formant fit of real speech is closer with it, the jaw impossible.
     #[arg(long)]
     pub allow_jaw_through_teeth: bool,
+    /// Phone labels of the recording (Festival .lab, as CMU ARCTIC ships them): the summary
+    /// then also gives the misfit over the vowel frames and per phone. Default: the .lab file
+    /// beside the WAV with the same stem, when there is one.
+    #[arg(long, conflicts_with = "no_labels")]
+    pub labels: Option<PathBuf>,
+    /// Do not look for a .lab file beside the WAV.
+    #[arg(long)]
+    pub no_labels: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// The labels to use: `--labels`, else the `.lab` file beside the WAV (unless `--no-labels`).
+fn labels_path(args: &InvertArgs) -> Option<PathBuf> {
+    if args.no_labels {
+        return None;
+    }
+    args.labels.clone().or_else(|| {
+        let beside = args.input.with_extension("lab");
+        beside.is_file().then_some(beside)
+    })
 }
 
 pub fn run(args: InvertArgs) -> Result<(), Error> {
@@ -115,11 +138,13 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     let channel = args
         .channel
         .map_or(ChannelSelect::Mix, ChannelSelect::Index);
+    let labels_path = labels_path(&args);
     super::check_files(
         &[
             ("INPUT", Some(&args.input)),
             ("--codebook", args.codebook.as_deref()),
             ("--speaker", args.speaker.as_deref()),
+            ("--labels", labels_path.as_deref()),
         ],
         &[
             ("--out", args.out.as_deref()),
@@ -132,6 +157,10 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     // Input checks first (WAV, codebook, model), before any work or output.
     let info = super::probe_input(&args.input, &analysis_settings, channel)?;
     let speaker = super::load_speaker(args.speaker.as_ref())?;
+    let labels = match &labels_path {
+        Some(p) => Some(PhoneLabels::read(p).map_err(AnalysisError::from)?),
+        None => None,
+    };
     let forward = ModelForward::new(&speaker)?;
     let (codebook, codebook_name) = load_codebook(args.codebook.as_deref(), &forward)?;
     let problem = Problem::new_with(
@@ -160,6 +189,18 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     };
     let mut inv = super::run_in(&pool, work)?;
     inv.codebook = codebook_name;
+    if let (Some(labels), Some(path)) = (&labels, &labels_path) {
+        let (end, duration) = (labels.end_s(), info.duration_s());
+        // Frame times are window centres, so a few tens of ms either way is normal.
+        if (end - duration).abs() > LABEL_END_TOLERANCE_S {
+            eprintln!(
+                "warning: the labels {} end at {end:.3} s, the recording at {duration:.3} s: \
+                 are they this recording's? Frames outside the labels have no phone",
+                path.display()
+            );
+        }
+        inverse::output::label_frames(&mut inv, labels, &path.display().to_string());
+    }
     inv.summary.elapsed_s = start.elapsed().as_secs_f64();
     // --txy and --wav can fail on what the inversion found: `outputs` renames the staged
     // files into place only once all of them are written.
@@ -306,6 +347,27 @@ fn summary(inv: &Inversion, input: &Path, duration_s: f64) -> String {
              is not limited; see README)",
             s.frames
         );
+    }
+    if let Some(l) = &s.labelled {
+        outln!(
+            text,
+            "  vowel frames ({}): {} of {} inverted",
+            l.labels,
+            l.vowel_frames,
+            s.refined_frames
+        );
+        outln!(
+            text,
+            "    mean formant misfit F1-F4 over them (static):  {}",
+            fmt(&l.vowel_mean_formant_error_pct)
+        );
+        if let Some(d) = &l.vowel_dynamic_mean_formant_error_pct {
+            outln!(
+                text,
+                "    mean formant misfit F1-F4 over them (dynamic): {}",
+                fmt(d)
+            );
+        }
     }
     if let Some(n) = &s.note {
         outln!(text, "  note: {n}");

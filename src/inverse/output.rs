@@ -66,6 +66,9 @@ pub struct InversionFrame {
     pub refinement_steps: Option<usize>,
     /// Dynamic re-simulation at this time (when run).
     pub dynamic: Option<DynamicFrame>,
+    /// The phone of the labels (`invert --labels`) whose segment holds this frame's time.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub phone: Option<String>,
 }
 
 /// A control-point target of the dynamic re-simulation.
@@ -108,6 +111,104 @@ pub struct InversionSummary {
     pub fast_tongue_transitions: usize,
     pub max_tongue_speed_cm_s: f64,
     pub note: Option<String>,
+    /// The misfits over labelled phones (with phone labels: [`label_frames`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub labelled: Option<LabelledSummary>,
+}
+
+/// Misfits over the static frames of labelled phones. The real-speech criterion is
+/// on vowel frames: the all-voiced mean of [`InversionSummary::mean_formant_error_pct`] also
+/// counts nasals, laterals, glides and releases, which a vowel tract cannot reproduce.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LabelledSummary {
+    /// The label file.
+    pub labels: String,
+    /// Static frames inside a vowel segment ([`crate::analysis::is_vowel`]).
+    pub vowel_frames: usize,
+    /// Mean misfit of F1-F4 (%) over those frames, static result ...
+    pub vowel_mean_formant_error_pct: [Option<f64>; N_FORMANTS],
+    /// ... and the dynamic re-simulation at the same frames (when run).
+    pub vowel_dynamic_mean_formant_error_pct: Option<[Option<f64>; N_FORMANTS]>,
+    /// The same per phone (lower case, stress digits removed), sorted by phone.
+    pub phones: Vec<PhoneMisfit>,
+}
+
+/// Misfits over the static frames of one phone.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PhoneMisfit {
+    pub phone: String,
+    pub vowel: bool,
+    pub frames: usize,
+    pub mean_formant_error_pct: [Option<f64>; N_FORMANTS],
+    pub dynamic_mean_formant_error_pct: Option<[Option<f64>; N_FORMANTS]>,
+}
+
+/// Mark each frame with the phone of its time and summarise the misfits per phone and over
+/// the vowels (`name` identifies the labels in the result).
+pub fn label_frames(inv: &mut Inversion, labels: &crate::analysis::PhoneLabels, name: &str) {
+    use crate::analysis::labels::{is_vowel, normalise_phone};
+    for f in inv.frames.iter_mut() {
+        f.phone = labels.segment_at(f.time_s).map(|s| s.phone.clone());
+    }
+    let dynamic_ran = inv.summary.dynamic_mean_formant_error_pct.is_some();
+    // Static frames with their normalised phone.
+    let labelled: Vec<(String, &InversionFrame)> = inv
+        .frames
+        .iter()
+        .filter(|f| f.source == Source::Static)
+        .filter_map(|f| f.phone.as_deref().map(|p| (normalise_phone(p), f)))
+        .collect();
+    let misfits = |frames: &[&InversionFrame]| {
+        let stat = mean_errors_pct(frames.iter().filter_map(|f| {
+            f.formants_model_hz
+                .as_ref()
+                .map(|m| (m, &f.formants_measured_hz))
+        }));
+        let dynamic = dynamic_ran.then(|| {
+            mean_errors_pct(frames.iter().filter_map(|f| {
+                f.dynamic
+                    .as_ref()
+                    .and_then(|d| d.formants_model_hz.as_ref())
+                    .map(|m| (m, &f.formants_measured_hz))
+            }))
+        });
+        (stat, dynamic)
+    };
+    let mut names: Vec<&str> = labelled.iter().map(|(p, _)| p.as_str()).collect();
+    names.sort_unstable();
+    names.dedup();
+    let phones = names
+        .iter()
+        .map(|&name| {
+            let frames: Vec<&InversionFrame> = labelled
+                .iter()
+                .filter(|(p, _)| p == name)
+                .map(|(_, f)| *f)
+                .collect();
+            let (stat, dynamic) = misfits(&frames);
+            PhoneMisfit {
+                phone: name.to_string(),
+                vowel: is_vowel(name),
+                frames: frames.len(),
+                mean_formant_error_pct: stat,
+                dynamic_mean_formant_error_pct: dynamic,
+            }
+        })
+        .collect();
+    let vowels: Vec<&InversionFrame> = labelled
+        .iter()
+        .filter(|(p, _)| is_vowel(p))
+        .map(|(_, f)| *f)
+        .collect();
+    let (stat, dynamic) = misfits(&vowels);
+    let summary = LabelledSummary {
+        labels: name.to_string(),
+        vowel_frames: vowels.len(),
+        vowel_mean_formant_error_pct: stat,
+        vowel_dynamic_mean_formant_error_pct: dynamic,
+        phones,
+    };
+    inv.summary.labelled = Some(summary);
 }
 
 /// Tongue speed (cm/s, mean of T1-T4 between consecutive static frames) above which the
@@ -275,6 +376,7 @@ pub fn assemble(
             jaw_through_teeth_mm: None,
             refinement_steps: None,
             dynamic: None,
+            phone: None,
         };
         let make = |fl: &Flat| {
             let n = fl.areas.len().max(1);
@@ -404,6 +506,7 @@ pub fn assemble(
                 .filter_map(|f| f.jaw_through_teeth_mm)
                 .fold(0.0, f64::max),
             note,
+            labelled: None,
         },
         frames,
         targets: Vec::new(),

@@ -1,0 +1,188 @@
+//! Phone labels of a recording: which phone is being spoken when.
+//!
+//! The format is Festival's `.lab` (the one CMU ARCTIC ships in `lab/`, and Festvox, EHMM
+//! and Merlin write): an optional header ended by a line holding only `#`, then one line per
+//! segment, `END_TIME COLOUR PHONE` (seconds, an unused colour number, the phone), each
+//! segment starting where the previous one ended (the first at 0 s). Lines of two fields,
+//! `END_TIME PHONE`, are read too. Trailing fields after a `;` are ignored, as are blank
+//! lines, trailing whitespace and CRLF line ends; anything else that is not a number where a
+//! time belongs, or an end time before the previous one, is refused with its line number.
+//!
+//! Phones are compared without case and without a trailing stress digit (`IY1` = `iy`);
+//! [`is_vowel`] knows the ARPAbet vowels (Festival's `radio` phone set and CMUdict's).
+
+use std::path::{Path, PathBuf};
+
+/// A problem with a label file.
+#[derive(Debug, thiserror::Error)]
+pub enum LabelError {
+    #[error("cannot read the labels {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("labels {path}, line {line}: {message}")]
+    Line {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+    #[error("labels {0}: no segments (a Festival .lab file has one `END_TIME COLOUR PHONE` line per segment)")]
+    NoSegments(PathBuf),
+}
+
+/// One labelled stretch of time, `[start_s, end_s)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Segment {
+    pub start_s: f64,
+    pub end_s: f64,
+    /// The phone as written in the file.
+    pub phone: String,
+}
+
+/// The segments of a recording, in time order, contiguous from 0 s.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhoneLabels {
+    pub segments: Vec<Segment>,
+}
+
+/// ARPAbet vowels, lower case, without stress digits (`axr`, `ix` and `ux` are TIMIT's).
+pub const ARPABET_VOWELS: [&str; 19] = [
+    "aa", "ae", "ah", "ao", "aw", "ax", "axr", "ay", "eh", "er", "ey", "ih", "ix", "iy", "ow",
+    "oy", "uh", "uw", "ux",
+];
+
+/// The phone in the form labels are compared in: lower case, stress digit removed.
+pub fn normalise_phone(phone: &str) -> String {
+    phone
+        .trim_end_matches(|c: char| c.is_ascii_digit())
+        .to_ascii_lowercase()
+}
+
+/// Whether `phone` is an ARPAbet vowel (any case, with or without a stress digit).
+pub fn is_vowel(phone: &str) -> bool {
+    ARPABET_VOWELS.contains(&normalise_phone(phone).as_str())
+}
+
+impl PhoneLabels {
+    /// Read a Festival `.lab` file.
+    pub fn read(path: &Path) -> Result<Self, LabelError> {
+        let bytes = std::fs::read(path).map_err(|source| LabelError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let text = String::from_utf8(bytes).map_err(|e| {
+            let upto = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+            LabelError::Line {
+                path: path.to_path_buf(),
+                line: 1 + upto.iter().filter(|&&b| b == b'\n').count(),
+                message: "not UTF-8 text (is this a label file?)".into(),
+            }
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parse the text of a Festival `.lab` file; `path` names it in messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, LabelError> {
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let lines: Vec<&str> = text.lines().collect();
+        // The header, when there is one, ends at a line holding only `#`.
+        let first = lines
+            .iter()
+            .position(|l| l.trim() == "#")
+            .map_or(0, |i| i + 1);
+        let err = |line: usize, message: String| LabelError::Line {
+            path: path.to_path_buf(),
+            line,
+            message,
+        };
+        let mut segments: Vec<Segment> = Vec::new();
+        let mut start = 0.0f64;
+        for (i, raw) in lines.iter().enumerate().skip(first) {
+            let number = i + 1;
+            let body = raw.split(';').next().unwrap_or("").trim();
+            if body.is_empty() {
+                continue;
+            }
+            let fields: Vec<&str> = body.split_whitespace().collect();
+            let phone = match fields.len() {
+                2 => fields[1],
+                3 => fields[2],
+                n => {
+                    return Err(err(
+                        number,
+                        format!(
+                            "{n} fields in {body:?}; expected `END_TIME COLOUR PHONE` (or \
+                             `END_TIME PHONE`)"
+                        ),
+                    ))
+                }
+            };
+            let end: f64 = fields[0].parse().map_err(|_| {
+                err(
+                    number,
+                    format!("end time {:?} is not a number (seconds)", fields[0]),
+                )
+            })?;
+            if !end.is_finite() || end < 0.0 {
+                return Err(err(
+                    number,
+                    format!("end time {} s is not a time", fields[0]),
+                ));
+            }
+            if end < start {
+                return Err(err(
+                    number,
+                    format!(
+                        "end time {end} s is before the previous segment's end ({start} s): \
+                         segments must be in time order"
+                    ),
+                ));
+            }
+            if fields.len() == 3 && fields[1].parse::<f64>().is_err() {
+                return Err(err(
+                    number,
+                    format!(
+                        "colour field {:?} is not a number (`END_TIME COLOUR PHONE`)",
+                        fields[1]
+                    ),
+                ));
+            }
+            segments.push(Segment {
+                start_s: start,
+                end_s: end,
+                phone: phone.to_string(),
+            });
+            start = end;
+        }
+        if segments.is_empty() {
+            return Err(LabelError::NoSegments(path.to_path_buf()));
+        }
+        Ok(PhoneLabels { segments })
+    }
+
+    /// The segment that contains time `t_s` (`start <= t < end`), if any.
+    pub fn segment_at(&self, t_s: f64) -> Option<&Segment> {
+        // Segments are sorted by their (non-decreasing) ends.
+        let i = self.segments.partition_point(|s| s.end_s <= t_s);
+        self.segments.get(i).filter(|s| s.start_s <= t_s)
+    }
+
+    /// End of the last segment (s).
+    pub fn end_s(&self) -> f64 {
+        self.segments.last().map_or(0.0, |s| s.end_s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_zero_length_segment_is_never_the_one_found() {
+        let l = PhoneLabels::parse("0.1 1 a\n0.1 1 b\n0.2 1 c\n", Path::new("x")).unwrap();
+        assert_eq!(l.segment_at(0.1).unwrap().phone, "c");
+        assert_eq!(l.segment_at(0.0999).unwrap().phone, "a");
+        assert!(l.segment_at(0.2).is_none());
+    }
+}
