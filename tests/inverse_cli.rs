@@ -663,10 +663,22 @@ fn broken_labels_are_refused_and_can_be_ignored() {
     assert!(ignored["frames"][0].get("phone").is_none());
     let good = dir.join("good.lab");
     std::fs::write(&good, "0.6 125 aa\n").unwrap();
+    let svg = dir.join("r.svg");
     let named = invert_result(
-        &[s(&wav), "--labels", s(&good), "--dynamic-iterations", "0"],
+        &[
+            s(&wav),
+            "--labels",
+            s(&good),
+            "--dynamic-iterations",
+            "0",
+            "--svg",
+            s(&svg),
+        ],
         &out,
     );
+    // The picture shades the vowel and names it.
+    let picture = std::fs::read_to_string(&svg).unwrap();
+    assert!(picture.contains("vowels shaded") && picture.contains(">aa</text>"));
     let l = &named["summary"]["labelled"];
     assert_eq!(l["labels"], s(&good));
     assert_eq!(l["vowel_frames"], named["summary"]["refined_frames"]);

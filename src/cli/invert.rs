@@ -458,6 +458,43 @@ fn resynthesise(path: &Path, inv: &Inversion, duration_s: f64) -> Result<Option<
 
 /// Formant tracks (measured dots, model lines) over time, and midsagittal shapes at up to
 /// four instants spread over the static frames.
+/// With phone labels: vowel segments shaded behind the tracks, every phone written along the
+/// top (from the frames' phones; a segment spans its frames, half a frame step either side).
+fn phone_segments(svg: &mut Svg, panel: &Panel, inv: &Inversion) {
+    let step = match inv.frames.as_slice() {
+        [a, b, ..] => b.time_s - a.time_s,
+        _ => return,
+    };
+    let mut runs: Vec<(f64, f64, &str)> = Vec::new();
+    for f in &inv.frames {
+        let Some(p) = f.phone.as_deref() else {
+            continue;
+        };
+        match runs.last_mut() {
+            Some(r) if r.2 == p && f.time_s - r.1 < 1.5 * step => r.1 = f.time_s,
+            _ => runs.push((f.time_s, f.time_s, p)),
+        }
+    }
+    for &(t0, t1, p) in &runs {
+        if vtinv::analysis::is_vowel(p) {
+            svg.data_rect(
+                panel,
+                t0 - 0.5 * step,
+                panel.y_min,
+                t1 + 0.5 * step,
+                panel.y_max,
+                "#ececec",
+            );
+        }
+    }
+    // Two staggered rows, so that the names of short neighbouring segments do not overlap.
+    for (i, &(t0, t1, p)) in runs.iter().enumerate() {
+        let (x, y) = panel.map(0.5 * (t0 + t1), panel.y_max);
+        let row = if i % 2 == 0 { 12.0 } else { 23.0 };
+        svg.text(x - 2.5 * p.len() as f64, y + row, 9.0, p);
+    }
+}
+
 fn picture(forward: &ModelForward, inv: &Inversion, input: &Path) -> String {
     let mut svg = Svg::new(1200.0, 640.0);
     let t_end = inv.frames.last().map_or(1.0, |f| f.time_s).max(0.1);
@@ -476,10 +513,16 @@ fn picture(forward: &ModelForward, inv: &Inversion, input: &Path) -> String {
         "time (s)",
         "frequency (Hz)",
         &format!(
-            "{}: measured (dots) and model (lines) F1-F4",
-            input.display()
+            "{}: measured (dots) and model (lines) F1-F4{}",
+            input.display(),
+            if inv.frames.iter().any(|f| f.phone.is_some()) {
+                ", vowels shaded"
+            } else {
+                ""
+            }
         ),
     );
+    phone_segments(&mut svg, &tracks, inv);
     let colours = ["#d62728", "#2ca02c", "#1f77b4", "#9467bd"];
     for k in 0..4 {
         for f in &inv.frames {
