@@ -175,3 +175,123 @@ fn svg_shows_tracks_over_spectrogram() {
     assert!(doc.matches("<polyline").count() >= 5, "F1-F4 and F0");
     assert!(out.exists());
 }
+
+/// Columns of a frame-CSV row (empty fields as `None`).
+fn row_values(line: &str) -> Vec<Option<f64>> {
+    line.split(',').map(|v| v.parse::<f64>().ok()).collect()
+}
+
+/// `--segments`: per labelled segment, the voiced frames' median F0, the formants of the voiced
+/// frame nearest the midpoint within the central half, and their mean over the central half,
+/// recomputed here from the frame CSV of the same run.
+#[test]
+fn segments_measure_each_labelled_phone_from_the_frames() {
+    let dir = temp_dir("segments");
+    let wav = vowel_wav(&dir);
+    // Beside the WAV, so found without --labels; the vowel spans 0.1-0.41 s (its central half,
+    // 0.1775-0.3325 s, ends between frame centres).
+    std::fs::write(
+        dir.join("a.lab"),
+        "#\n0.1 125 pau\n0.41 125 aa1\n0.5 125 pau\n",
+    )
+    .unwrap();
+    let (frames_csv, segments_csv) = (dir.join("f.csv"), dir.join("seg.csv"));
+    let o = vtinv(&[
+        "formants",
+        s(&wav),
+        "--out",
+        s(&frames_csv),
+        "--segments",
+        s(&segments_csv),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let frames: Vec<Vec<Option<f64>>> = std::fs::read_to_string(&frames_csv)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(row_values)
+        .collect();
+    let text = std::fs::read_to_string(&segments_csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        vtinv::analysis::labels::SEGMENTS_CSV_HEADER
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 3);
+    assert_eq!((rows[1][0], rows[1][1]), ("aa1", "1"));
+    assert_eq!((rows[0][1], rows[2][1]), ("0", "0"));
+    // Frame columns: time, f0, voiced, F1-F4, B1-B4.
+    let voiced: Vec<&Vec<Option<f64>>> = frames
+        .iter()
+        .filter(|f| f[2] == Some(1.0) && (0.1..0.41).contains(&f[0].unwrap()))
+        .collect();
+    assert!(voiced.len() > 20, "premise: the vowel is voiced");
+    assert_eq!(rows[1][4], voiced.len().to_string());
+    let mut f0: Vec<f64> = voiced.iter().map(|f| f[1].unwrap()).collect();
+    f0.sort_by(f64::total_cmp);
+    let n = f0.len();
+    let median = if n % 2 == 1 {
+        f0[n / 2]
+    } else {
+        0.5 * (f0[n / 2 - 1] + f0[n / 2])
+    };
+    let field = |k: usize| rows[1][k].parse::<f64>().unwrap();
+    // The CSVs round to 0.01 Hz.
+    let close = |a: f64, b: f64| (a - b).abs() <= 0.011;
+    assert!(close(field(5), median), "{} vs {median}", field(5));
+    let central: Vec<&&Vec<Option<f64>>> = voiced
+        .iter()
+        .filter(|f| (0.1775..=0.3325).contains(&f[0].unwrap()))
+        .collect();
+    let mid = central
+        .iter()
+        .min_by(|a, b| {
+            (a[0].unwrap() - 0.255)
+                .abs()
+                .total_cmp(&(b[0].unwrap() - 0.255).abs())
+        })
+        .unwrap();
+    for k in 0..4 {
+        assert!(
+            close(field(6 + k), mid[3 + k].unwrap()),
+            "F{} at the midpoint",
+            k + 1
+        );
+        let mean = central.iter().map(|f| f[3 + k].unwrap()).sum::<f64>() / central.len() as f64;
+        assert!((field(10 + k) - mean).abs() < 0.02, "mean F{}", k + 1);
+    }
+}
+
+#[test]
+fn segments_need_labels_and_labels_need_segments() {
+    let dir = temp_dir("seglabels");
+    let wav = vowel_wav(&dir);
+    let out = dir.join("seg.csv");
+    assert_fails_cleanly(
+        &["formants", s(&wav), "--segments", s(&out)],
+        &out,
+        "--segments needs phone labels",
+    );
+    let lab = dir.join("x.lab");
+    std::fs::write(&lab, "0.5 125 aa\n").unwrap();
+    let csv = dir.join("f.csv");
+    assert_fails_cleanly(
+        &["formants", s(&wav), "--labels", s(&lab), "--out", s(&csv)],
+        &csv,
+        "--segments",
+    );
+    std::fs::write(&lab, "0.5 125 aa\n0.2 125 pau\n").unwrap();
+    assert_fails_cleanly(
+        &[
+            "formants",
+            s(&wav),
+            "--labels",
+            s(&lab),
+            "--segments",
+            s(&out),
+        ],
+        &out,
+        "x.lab, line 2",
+    );
+}

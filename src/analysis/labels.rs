@@ -13,6 +13,8 @@
 
 use std::path::{Path, PathBuf};
 
+use super::{Frame, Track, TRACKS};
+
 /// A problem with a label file.
 #[derive(Debug, thiserror::Error)]
 pub enum LabelError {
@@ -172,6 +174,118 @@ impl PhoneLabels {
     pub fn end_s(&self) -> f64 {
         self.segments.last().map_or(0.0, |s| s.end_s)
     }
+}
+
+/// Formants of one labelled segment, measured as phoneticians do: at the midpoint, and
+/// averaged over the central half (which leaves out the transitions into the neighbours).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SegmentFormants {
+    pub phone: String,
+    pub vowel: bool,
+    pub start_s: f64,
+    pub end_s: f64,
+    /// Voiced frames whose time is inside the segment.
+    pub voiced_frames: usize,
+    /// Median F0 of those frames (Hz; the mean of the two middle values for an even count).
+    pub f0_median_hz: Option<f64>,
+    /// F1-F4 (Hz) of the voiced frame nearest the segment's midpoint, if one lies in the
+    /// central half.
+    pub midpoint_hz: [Option<f64>; TRACKS],
+    /// Mean F1-F4 (Hz) over the voiced frames of the central half (25-75 % of the segment);
+    /// each formant over the frames that have it.
+    pub central_mean_hz: [Option<f64>; TRACKS],
+}
+
+/// The central half of a segment, `[start + d/4, end - d/4]`.
+fn central_half(s: &Segment) -> (f64, f64) {
+    let quarter = 0.25 * (s.end_s - s.start_s);
+    (s.start_s + quarter, s.end_s - quarter)
+}
+
+/// Formants of every labelled segment of `track` (frames by their centre times).
+pub fn segment_formants(track: &Track, labels: &PhoneLabels) -> Vec<SegmentFormants> {
+    labels
+        .segments
+        .iter()
+        .map(|s| {
+            let voiced: Vec<&Frame> = track
+                .frames
+                .iter()
+                .filter(|f| f.voiced && s.start_s <= f.time_s && f.time_s < s.end_s)
+                .collect();
+            let mut f0: Vec<f64> = voiced.iter().filter_map(|f| f.f0_hz).collect();
+            f0.sort_by(f64::total_cmp);
+            let f0_median_hz = match f0.len() {
+                0 => None,
+                n if n % 2 == 1 => Some(f0[n / 2]),
+                n => Some(0.5 * (f0[n / 2 - 1] + f0[n / 2])),
+            };
+            let (lo, hi) = central_half(s);
+            let central: Vec<&Frame> = voiced
+                .iter()
+                .copied()
+                .filter(|f| lo <= f.time_s && f.time_s <= hi)
+                .collect();
+            let mid = 0.5 * (s.start_s + s.end_s);
+            let midpoint_hz = central
+                .iter()
+                .min_by(|a, b| (a.time_s - mid).abs().total_cmp(&(b.time_s - mid).abs()))
+                .map_or([None; TRACKS], |f| f.formants_hz);
+            let mut central_mean_hz = [None; TRACKS];
+            for (k, out) in central_mean_hz.iter_mut().enumerate() {
+                let values: Vec<f64> = central.iter().filter_map(|f| f.formants_hz[k]).collect();
+                if !values.is_empty() {
+                    *out = Some(values.iter().sum::<f64>() / values.len() as f64);
+                }
+            }
+            SegmentFormants {
+                phone: s.phone.clone(),
+                vowel: is_vowel(&s.phone),
+                start_s: s.start_s,
+                end_s: s.end_s,
+                voiced_frames: voiced.len(),
+                f0_median_hz,
+                midpoint_hz,
+                central_mean_hz,
+            }
+        })
+        .collect()
+}
+
+/// Header of the segment CSV ([`write_segments_csv`]).
+pub const SEGMENTS_CSV_HEADER: &str = "phone,vowel,start_s,end_s,voiced_frames,f0_median_hz,\
+f1_mid_hz,f2_mid_hz,f3_mid_hz,f4_mid_hz,f1_mean_hz,f2_mean_hz,f3_mean_hz,f4_mean_hz";
+
+/// Write the segments as CSV: times with 4 decimals, frequencies with 2, empty where
+/// undefined, `vowel` as 0/1 (as the frame CSV of `vtinv formants`).
+pub fn write_segments_csv<W: std::io::Write + ?Sized>(
+    w: &mut W,
+    segments: &[SegmentFormants],
+) -> std::io::Result<()> {
+    let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.2}"));
+    writeln!(w, "{SEGMENTS_CSV_HEADER}")?;
+    for s in segments {
+        // Phones are written as given; a comma or quote would break the CSV, so quote them.
+        let phone = if s.phone.contains([',', '"']) {
+            format!("\"{}\"", s.phone.replace('"', "\"\""))
+        } else {
+            s.phone.clone()
+        };
+        write!(
+            w,
+            "{phone},{},{:.4},{:.4},{},{}",
+            s.vowel as u8,
+            s.start_s,
+            s.end_s,
+            s.voiced_frames,
+            opt(s.f0_median_hz)
+        )?;
+        for v in s.midpoint_hz.iter().chain(&s.central_mean_hz) {
+            write!(w, ",{}", opt(*v))?;
+        }
+        writeln!(w)?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -3,7 +3,9 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use vtinv::analysis::{self, AnalysisSettings, ChannelSelect, Frame, Track};
+use vtinv::analysis::{
+    self, labels, AnalysisError, AnalysisSettings, ChannelSelect, Frame, PhoneLabels, Track,
+};
 use vtinv::io::IoError;
 
 #[derive(clap::Args)]
@@ -36,6 +38,13 @@ pub struct FormantsArgs {
     /// Praat; see README, Formant and F0 analysis).
     #[arg(long, default_value_t = vtinv::analysis::AnalysisSettings::default().formant.closed_phase_fraction, allow_negative_numbers = true)]
     pub closed_phase: f64,
+    /// Per labelled segment (phone labels: `--labels`, or the .lab file beside the WAV): the
+    /// formants at the midpoint and averaged over the central half, and the median F0 (CSV).
+    #[arg(long)]
+    pub segments: Option<PathBuf>,
+    /// Phone labels for `--segments` (Festival .lab, as CMU ARCTIC ships them).
+    #[arg(long, requires = "segments")]
+    pub labels: Option<PathBuf>,
 }
 
 pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
@@ -62,18 +71,38 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
         .channel
         .map_or(ChannelSelect::Mix, ChannelSelect::Index);
 
+    // The labels of --segments: named, or beside the WAV.
+    let labels_path = args.segments.as_ref().and(
+        args.labels
+            .clone()
+            .or_else(|| Some(args.input.with_extension("lab")).filter(|p| p.is_file())),
+    );
+    if args.segments.is_some() && labels_path.is_none() {
+        return Err(vtinv::Error::InvalidArgument(format!(
+            "--segments needs phone labels: --labels FILE.lab, or {} beside the WAV",
+            args.input.with_extension("lab").display()
+        )));
+    }
     // Everything that can be wrong with the input is found before any output file exists.
     super::check_files(
-        &[("INPUT", Some(&args.input))],
+        &[
+            ("INPUT", Some(&args.input)),
+            ("--labels", labels_path.as_deref()),
+        ],
         &[
             ("--out", args.out.as_deref()),
             ("--svg", args.svg.as_deref()),
+            ("--segments", args.segments.as_deref()),
         ],
     )?;
     super::probe_input(&args.input, &settings, channel)?;
+    let labels = match &labels_path {
+        Some(p) => Some(PhoneLabels::read(p).map_err(AnalysisError::from)?),
+        None => None,
+    };
     let mut outputs = super::Outputs::default();
 
-    let keep = args.svg.is_some();
+    let keep = args.svg.is_some() || labels.is_some();
     let mut track = Track::default();
     let mut write_rows = |w: &mut dyn Write,
                           path: &std::path::Path|
@@ -113,6 +142,12 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
                 args.input.display()
             );
         }
+    }
+    if let (Some(path), Some(labels)) = (&args.segments, &labels) {
+        let segments = labels::segment_formants(&track, labels);
+        outputs.stage(path, |w| {
+            labels::write_segments_csv(w, &segments).map_err(|e| IoError::write(path, e).into())
+        })?;
     }
     if let Some(svg_path) = &args.svg {
         let times: Vec<f64> = track.frames.iter().map(|f| f.time_s).collect();
