@@ -558,7 +558,9 @@ const VOWELS: [&str; 19] = [
 /// from the frames of the result.
 #[test]
 fn labels_beside_the_recording_give_the_vowel_misfit() {
-    let (r, stdout) = invert_arctic_static(&temp_dir("labels").join("r.json"), &[]);
+    let dir = temp_dir("labels");
+    let segments = dir.join("seg.csv");
+    let (r, stdout) = invert_arctic_static(&dir.join("r.json"), &["--segments", s(&segments)]);
     assert!(
         stdout.contains("vowel frames (") && stdout.contains("arctic_a0007.lab"),
         "{stdout}"
@@ -617,6 +619,52 @@ fn labels_beside_the_recording_give_the_vowel_misfit() {
     };
     assert_eq!(phone_near(1.70), "iy");
     assert_eq!(phone_near(0.20), "pau");
+    // --segments: "see" (iy, 1.61-1.75 s) is measured at the static frame nearest its midpoint
+    // within its central half, 1.645-1.715 s (two frames are nearly equally near the midpoint:
+    // it is computed as the documented rule does, to the bit).
+    let (start, end) = (1.61f64, 1.75f64);
+    let mid = 0.5 * (start + end);
+    let quarter = 0.25 * (end - start);
+    let text = std::fs::read_to_string(&segments).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let row: Vec<&str> = text
+        .lines()
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .find(|c| c[0] == "iy" && c[2] == "1.6100")
+        .expect("a row for the iy of see");
+    let col = |name: &str| row[header.iter().position(|h| *h == name).unwrap()];
+    let frames = r["frames"].as_array().unwrap();
+    let expected = frames
+        .iter()
+        .filter(|f| f["source"] == "static")
+        .filter(|f| (start + quarter..=end - quarter).contains(&f["time_s"].as_f64().unwrap()))
+        .min_by(|a, b| {
+            let d = |f: &serde_json::Value| (f["time_s"].as_f64().unwrap() - mid).abs();
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    let close = |text: &str, v: &serde_json::Value, tol: f64| {
+        (text.parse::<f64>().unwrap() - v.as_f64().unwrap()).abs() <= tol
+    };
+    assert!(close(col("time_s"), &expected["time_s"], 1e-4));
+    assert!(close(
+        col("f2_model_hz"),
+        &expected["formants_model_hz"][1],
+        0.01
+    ));
+    assert!(close(
+        col("f1_measured_hz"),
+        &expected["formants_measured_hz"][0],
+        0.01
+    ));
+    assert!(close(col("T3_y_mm"), &expected["points_mm"]["T3"][1], 1e-3));
+    assert!(close(col("LL_x_mm"), &expected["points_mm"]["LL"][0], 1e-3));
+    let in_segment = frames
+        .iter()
+        .filter(|f| f["source"] == "static")
+        .filter(|f| (1.61..1.75).contains(&f["time_s"].as_f64().unwrap()))
+        .count();
+    assert_eq!(col("static_frames"), in_segment.to_string());
 }
 
 /// A label file beside the WAV that is broken stops the run before any output (the message
@@ -657,6 +705,11 @@ fn broken_labels_are_refused_and_can_be_ignored() {
         ],
         &out,
         "--no-labels",
+    );
+    assert_fails_cleanly(
+        &["invert", s(&wav), "--no-labels", "--segments", s(&out)],
+        &out,
+        "--segments needs phone labels",
     );
     let ignored = invert_result(&[s(&wav), "--no-labels", "--dynamic-iterations", "0"], &out);
     assert!(ignored["summary"].get("labelled").is_none());

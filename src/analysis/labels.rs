@@ -42,6 +42,20 @@ pub struct Segment {
     pub phone: String,
 }
 
+impl Segment {
+    /// The central half, `[start + d/4, end - d/4]`: where a segment is measured, away from
+    /// the transitions into its neighbours.
+    pub fn central_half(&self) -> (f64, f64) {
+        let quarter = 0.25 * (self.end_s - self.start_s);
+        (self.start_s + quarter, self.end_s - quarter)
+    }
+
+    /// Midpoint (s).
+    pub fn midpoint_s(&self) -> f64 {
+        0.5 * (self.start_s + self.end_s)
+    }
+}
+
 /// The segments of a recording, in time order, contiguous from 0 s.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhoneLabels {
@@ -196,12 +210,6 @@ pub struct SegmentFormants {
     pub central_mean_hz: [Option<f64>; TRACKS],
 }
 
-/// The central half of a segment, `[start + d/4, end - d/4]`.
-fn central_half(s: &Segment) -> (f64, f64) {
-    let quarter = 0.25 * (s.end_s - s.start_s);
-    (s.start_s + quarter, s.end_s - quarter)
-}
-
 /// Formants of every labelled segment of `track` (frames by their centre times).
 pub fn segment_formants(track: &Track, labels: &PhoneLabels) -> Vec<SegmentFormants> {
     labels
@@ -220,13 +228,13 @@ pub fn segment_formants(track: &Track, labels: &PhoneLabels) -> Vec<SegmentForma
                 n if n % 2 == 1 => Some(f0[n / 2]),
                 n => Some(0.5 * (f0[n / 2 - 1] + f0[n / 2])),
             };
-            let (lo, hi) = central_half(s);
+            let (lo, hi) = s.central_half();
             let central: Vec<&Frame> = voiced
                 .iter()
                 .copied()
                 .filter(|f| lo <= f.time_s && f.time_s <= hi)
                 .collect();
-            let mid = 0.5 * (s.start_s + s.end_s);
+            let mid = s.midpoint_s();
             let midpoint_hz = central
                 .iter()
                 .min_by(|a, b| (a.time_s - mid).abs().total_cmp(&(b.time_s - mid).abs()))
@@ -252,6 +260,15 @@ pub fn segment_formants(track: &Track, labels: &PhoneLabels) -> Vec<SegmentForma
         .collect()
 }
 
+/// A phone as a CSV field: as given, quoted when a comma or a quote would break the row.
+pub fn csv_phone(phone: &str) -> String {
+    if phone.contains([',', '"']) {
+        format!("\"{}\"", phone.replace('"', "\"\""))
+    } else {
+        phone.to_string()
+    }
+}
+
 /// Header of the segment CSV ([`write_segments_csv`]).
 pub const SEGMENTS_CSV_HEADER: &str = "phone,vowel,start_s,end_s,voiced_frames,f0_median_hz,\
 f1_mid_hz,f2_mid_hz,f3_mid_hz,f4_mid_hz,f1_mean_hz,f2_mean_hz,f3_mean_hz,f4_mean_hz";
@@ -265,12 +282,7 @@ pub fn write_segments_csv<W: std::io::Write + ?Sized>(
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.2}"));
     writeln!(w, "{SEGMENTS_CSV_HEADER}")?;
     for s in segments {
-        // Phones are written as given; a comma or quote would break the CSV, so quote them.
-        let phone = if s.phone.contains([',', '"']) {
-            format!("\"{}\"", s.phone.replace('"', "\"\""))
-        } else {
-            s.phone.clone()
-        };
+        let phone = csv_phone(&s.phone);
         write!(
             w,
             "{phone},{},{:.4},{:.4},{},{}",

@@ -94,6 +94,10 @@ pub struct InvertArgs {
     /// Do not look for a .lab file beside the WAV.
     #[arg(long)]
     pub no_labels: bool,
+    /// Per labelled segment, the static estimate at its midpoint (within its central half):
+    /// measured and model F1-F3 and the points (CSV; needs phone labels).
+    #[arg(long)]
+    pub segments: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -151,8 +155,20 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
             ("--txy", args.txy.as_deref()),
             ("--svg", args.svg.as_deref()),
             ("--wav", args.wav.as_deref()),
+            ("--segments", args.segments.as_deref()),
         ],
     )?;
+    if args.segments.is_some() && labels_path.is_none() {
+        return Err(Error::InvalidArgument(format!(
+            "--segments needs phone labels: --labels FILE.lab, or {} beside the WAV{}",
+            args.input.with_extension("lab").display(),
+            if args.no_labels {
+                " (and no --no-labels)"
+            } else {
+                ""
+            }
+        )));
+    }
     let pool = super::thread_pool(args.threads)?;
     // Input checks first (WAV, codebook, model), before any work or output.
     let info = super::probe_input(&args.input, &analysis_settings, channel)?;
@@ -221,6 +237,13 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     }
     if let Some(path) = &args.svg {
         outputs.stage_bytes(path, picture(&forward, &inv, &args.input).as_bytes())?;
+    }
+    if let (Some(path), Some(labels)) = (&args.segments, &labels) {
+        let rows = inverse::output::segment_articulation(&inv, labels);
+        outputs.stage(path, |w| {
+            inverse::output::write_segment_articulation_csv(w, &inv, &rows)
+                .map_err(|e| vtinv::io::IoError::write(path, e).into())
+        })?;
     }
     if let Some(path) = &args.wav {
         match resynthesise(path, &inv, info.duration_s())? {

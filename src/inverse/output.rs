@@ -143,6 +143,110 @@ pub struct PhoneMisfit {
     pub dynamic_mean_formant_error_pct: Option<[Option<f64>; N_FORMANTS]>,
 }
 
+/// The static estimate at one labelled segment: the static frame nearest its midpoint within
+/// its central half (`invert --segments`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SegmentArticulation {
+    pub phone: String,
+    pub vowel: bool,
+    pub start_s: f64,
+    pub end_s: f64,
+    /// Static frames inside the segment.
+    pub static_frames: usize,
+    /// The frame measured (none when no static frame lies in the central half).
+    pub frame: Option<usize>,
+}
+
+/// One [`SegmentArticulation`] per segment of `labels`.
+pub fn segment_articulation(
+    inv: &Inversion,
+    labels: &crate::analysis::PhoneLabels,
+) -> Vec<SegmentArticulation> {
+    labels
+        .segments
+        .iter()
+        .map(|s| {
+            let inside = |f: &InversionFrame| s.start_s <= f.time_s && f.time_s < s.end_s;
+            let (lo, hi) = s.central_half();
+            let mid = s.midpoint_s();
+            let frame = inv
+                .frames
+                .iter()
+                .enumerate()
+                .filter(|(_, f)| f.source == Source::Static && lo <= f.time_s && f.time_s <= hi)
+                .min_by(|a, b| {
+                    (a.1.time_s - mid)
+                        .abs()
+                        .total_cmp(&(b.1.time_s - mid).abs())
+                })
+                .map(|(i, _)| i);
+            SegmentArticulation {
+                phone: s.phone.clone(),
+                vowel: crate::analysis::is_vowel(&s.phone),
+                start_s: s.start_s,
+                end_s: s.end_s,
+                static_frames: inv
+                    .frames
+                    .iter()
+                    .filter(|f| f.source == Source::Static && inside(f))
+                    .count(),
+                frame,
+            }
+        })
+        .collect()
+}
+
+/// Write [`segment_articulation`] as CSV: per segment its times, the measured frame's time,
+/// measured and model F1-F3 (Hz) and the points of [`OUTPUT_POINTS`] (mm, XRMB frame); empty
+/// fields where no static frame lies in the segment's central half.
+pub fn write_segment_articulation_csv<W: std::io::Write + ?Sized>(
+    w: &mut W,
+    inv: &Inversion,
+    segments: &[SegmentArticulation],
+) -> std::io::Result<()> {
+    let mut header =
+        "phone,vowel,start_s,end_s,static_frames,time_s,f1_measured_hz,f2_measured_hz,\
+         f3_measured_hz,f1_model_hz,f2_model_hz,f3_model_hz"
+            .to_string();
+    for p in OUTPUT_POINTS {
+        header.push_str(&format!(",{p}_x_mm,{p}_y_mm"));
+    }
+    writeln!(w, "{header}")?;
+    let opt =
+        |v: Option<f64>, decimals: usize| v.map_or(String::new(), |x| format!("{x:.decimals$}"));
+    for s in segments {
+        let phone = crate::analysis::labels::csv_phone(&s.phone);
+        write!(
+            w,
+            "{phone},{},{:.4},{:.4},{}",
+            s.vowel as u8, s.start_s, s.end_s, s.static_frames
+        )?;
+        let f = s.frame.map(|i| &inv.frames[i]);
+        write!(w, ",{}", opt(f.map(|f| f.time_s), 4))?;
+        for k in 0..3 {
+            write!(w, ",{}", opt(f.and_then(|f| f.formants_measured_hz[k]), 2))?;
+        }
+        for k in 0..3 {
+            write!(
+                w,
+                ",{}",
+                opt(f.and_then(|f| f.formants_model_hz.map(|m| m[k])), 2)
+            )?;
+        }
+        for p in OUTPUT_POINTS {
+            let xy = f.and_then(|f| f.points_mm.as_ref()).and_then(|m| m.get(p));
+            write!(
+                w,
+                ",{},{}",
+                opt(xy.map(|v| v[0]), 3),
+                opt(xy.map(|v| v[1]), 3)
+            )?;
+        }
+        writeln!(w)?;
+    }
+    Ok(())
+}
+
 /// Mark each frame with the phone of its time and summarise the misfits per phone and over
 /// the vowels (`name` identifies the labels in the result).
 pub fn label_frames(inv: &mut Inversion, labels: &crate::analysis::PhoneLabels, name: &str) {
