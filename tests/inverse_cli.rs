@@ -547,6 +547,12 @@ fn automatic_ceiling_and_scale_stay_in_their_ranges() {
     }
 }
 
+/// Regression bounds on the static F1-F3 misfit over arctic_a0007's labelled vowel frames
+/// (%): measured 2.9 / 8.5 / 12.3 % in session 12. The goal is 5 %; F2 and F3 are out
+/// of the model's reach for this speaker's /iy/, /uw/ and back vowels (README, Inversion →
+/// Results), so these bounds only catch a regression.
+const MAX_VOWEL_MISFIT_PCT: [f64; 3] = [4.0, 10.0, 14.0];
+
 /// ARPAbet vowels, written out here independently of `vtinv::analysis::labels`.
 const VOWELS: [&str; 19] = [
     "aa", "ae", "ah", "ao", "aw", "ax", "axr", "ay", "eh", "er", "ey", "ih", "ix", "iy", "ow",
@@ -594,6 +600,10 @@ fn labels_beside_the_recording_give_the_vowel_misfit() {
         assert!((reported - acc / n as f64).abs() < 1e-9, "F{}", k + 1);
     }
     assert!(labelled["vowel_dynamic_mean_formant_error_pct"].is_null());
+    for (k, bound) in MAX_VOWEL_MISFIT_PCT.iter().enumerate() {
+        let misfit = sum[k] / n as f64;
+        assert!(misfit <= *bound, "vowel F{} misfit {misfit:.1} %", k + 1);
+    }
     // The per-phone list adds up to the static frames that have a phone.
     let per_phone: u64 = labelled["phones"]
         .as_array()
