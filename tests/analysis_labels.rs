@@ -70,6 +70,27 @@ fn malformed_lines_are_refused_with_their_numbers() {
     }
 }
 
+/// HTK (100 ns units) and Audacity (seconds) write `START END LABEL`: three fields too, but
+/// read as Festival's they would shift every phone by one segment. Refused.
+#[test]
+fn start_end_label_files_are_refused() {
+    for text in [
+        "0 1100000 pau\n1100000 2300000 ax\n2300000 3000000 n\n",
+        "0.0\t0.11\tpau\n0.11\t0.23\tax\n",
+        "0 0.5 aa\n",
+    ] {
+        assert!(
+            matches!(parse(text), Err(LabelError::StartEndLayout(_))),
+            "{text:?}: {:?}",
+            parse(text)
+        );
+    }
+    // Festival's colour is constant; a file of one segment ending after 0 s is Festival's.
+    assert!(parse("0.11 125 pau\n0.23 125 ax\n").is_ok());
+    assert!(parse("0.5 125 aa\n").is_ok());
+    assert!(parse("0.5 aa\n").is_ok());
+}
+
 #[test]
 fn an_empty_file_or_a_header_alone_has_no_segments() {
     for text in ["", "\n\n", "separator ;\nnfields 1\n#\n"] {

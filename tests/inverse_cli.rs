@@ -677,19 +677,56 @@ fn labels_beside_the_recording_give_the_vowel_misfit() {
     assert_eq!(col("static_frames"), in_segment.to_string());
 }
 
-/// A label file beside the WAV that is broken stops the run before any output (the message
-/// names it and its line); `--no-labels` ignores it, `--labels` names another.
+/// A broken label file named with `--labels` stops the run before any output (the message
+/// names it and its line). One only found beside the WAV (it may be a transcript) is left
+/// out with a warning; `--no-labels` ignores it. Labels ending far after the recording are
+/// refused; a zero-length segment gets no frame in `--segments`.
 #[test]
 fn broken_labels_are_refused_and_can_be_ignored() {
     let dir = temp_dir("badlabels");
     let wav = dir.join("v.wav");
     std::fs::copy(vowel(), &wav).unwrap();
-    std::fs::write(dir.join("v.lab"), "#\n0.1 125 pau\nxyz 125 aa\n").unwrap();
+    let beside = dir.join("v.lab");
+    std::fs::write(&beside, "#\n0.1 125 pau\nxyz 125 aa\n").unwrap();
     let out = dir.join("r.json");
     assert_fails_cleanly(
-        &["invert", s(&wav), "--out", s(&out), "--quiet"],
+        &["invert", s(&wav), "--labels", s(&beside), "--out", s(&out)],
         &out,
         "v.lab, line 3",
+    );
+    // The same file only found beside the WAV, or a transcript there: a warning.
+    for text in ["#\n0.1 125 pau\nxyz 125 aa\n", "hello world\n"] {
+        std::fs::write(&beside, text).unwrap();
+        let o = vtinv(&[
+            "invert",
+            s(&wav),
+            "--dynamic-iterations",
+            "0",
+            "--out",
+            s(&out),
+            "--quiet",
+        ]);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{stderr}");
+        assert!(
+            stderr.contains("warning: not using") && stderr.contains("v.lab"),
+            "{stderr}"
+        );
+        assert!(json(&out)["summary"].get("labelled").is_none());
+    }
+    // Labels of a 4 s recording against this 0.5 s one, or HTK times in 100 ns units.
+    let other = dir.join("other.lab");
+    std::fs::write(&other, "0.4 125 pau\n4.0 125 aa\n").unwrap();
+    assert_fails_cleanly(
+        &["invert", s(&wav), "--labels", s(&other), "--out", s(&out)],
+        &out,
+        "not this recording's",
+    );
+    std::fs::write(&other, "0 2000000 sil\n2000000 5000000 aa\n").unwrap();
+    assert_fails_cleanly(
+        &["invert", s(&wav), "--labels", s(&other), "--out", s(&out)],
+        &out,
+        "START END LABEL",
     );
     assert_fails_cleanly(
         &[
@@ -725,8 +762,9 @@ fn broken_labels_are_refused_and_can_be_ignored() {
     assert!(ignored["summary"].get("labelled").is_none());
     assert!(ignored["frames"][0].get("phone").is_none());
     let good = dir.join("good.lab");
-    std::fs::write(&good, "0.6 125 aa\n").unwrap();
-    let svg = dir.join("r.svg");
+    // A zero-length `ih` at 0.225 s, where a frame could be: it has none.
+    std::fs::write(&good, "0.225 125 aa\n0.225 125 ih\n0.5 125 aa\n").unwrap();
+    let (svg, segments) = (dir.join("r.svg"), dir.join("seg.csv"));
     let named = invert_result(
         &[
             s(&wav),
@@ -736,9 +774,21 @@ fn broken_labels_are_refused_and_can_be_ignored() {
             "0",
             "--svg",
             s(&svg),
+            "--segments",
+            s(&segments),
         ],
         &out,
     );
+    let rows: Vec<Vec<String>> = std::fs::read_to_string(&segments)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    assert_eq!(rows.len(), 3);
+    assert_eq!((rows[1][0].as_str(), rows[1][4].as_str()), ("ih", "0"));
+    assert!(rows[1][5..].iter().all(|v| v.is_empty()), "{:?}", rows[1]);
+    assert!(!rows[0][5].is_empty() && !rows[2][5].is_empty());
     // The picture shades the vowel and names it.
     let picture = std::fs::read_to_string(&svg).unwrap();
     assert!(picture.contains("vowels shaded") && picture.contains(">aa</text>"));

@@ -1175,7 +1175,7 @@ fn lab_text() -> impl Strategy<Value = String> {
     let phone = proptest::sample::select(&["pau", "aa", "IY1", "n", "ssil", "ax0"][..]);
     (
         any::<bool>(),
-        proptest::collection::vec((0.0f64..0.3, phone), 1..10),
+        proptest::collection::vec((0.001f64..0.3, phone), 1..10),
     )
         .prop_map(|(header, segs)| {
             let mut t = if header {
@@ -1204,10 +1204,11 @@ fn check_labels(text: &str) -> Result<(), TestCaseError> {
         for s in &l.segments {
             prop_assert!(s.end_s.is_finite() && s.start_s <= s.end_s && !s.phone.is_empty());
         }
-        // Every time inside the labels finds a segment that holds it.
-        let t = 0.5 * l.end_s();
-        if let Some(s) = l.segment_at(t) {
-            prop_assert!(s.start_s <= t && t < s.end_s);
+        // A time inside the labels finds a segment that holds it.
+        if l.end_s() > 0.0 {
+            let t = 0.5 * l.end_s();
+            let s = l.segment_at(t);
+            prop_assert!(s.is_some_and(|s| s.start_s <= t && t < s.end_s));
         }
     }
     Ok(())

@@ -1,7 +1,7 @@
 //! Phone labels of a recording: which phone is being spoken when.
 //!
-//! The format is Festival's `.lab` (the one CMU ARCTIC ships in `lab/`, and Festvox, EHMM
-//! and Merlin write): an optional header ended by a line holding only `#`, then one line per
+//! The format is Festival's `.lab` (the one CMU ARCTIC ships in `lab/`, and Festvox and EHMM
+//! write): an optional header ended by a line holding only `#`, then one line per
 //! segment, `END_TIME COLOUR PHONE` (seconds, an unused colour number, the phone), each
 //! segment starting where the previous one ended (the first at 0 s). Lines of two fields,
 //! `END_TIME PHONE`, are read too. Trailing fields after a `;` are ignored, as are blank
@@ -10,6 +10,10 @@
 //!
 //! Phones are compared without case and without a trailing stress digit (`IY1` = `iy`);
 //! [`is_vowel`] knows the ARPAbet vowels (Festival's `radio` phone set and CMUdict's).
+//!
+//! Files of `START END LABEL` lines (HTK, Audacity label tracks) have three fields too; they
+//! are recognised (each line starting where the previous one ended) and refused, not read
+//! with every phone shifted by one segment.
 
 use std::path::{Path, PathBuf};
 
@@ -31,7 +35,18 @@ pub enum LabelError {
     },
     #[error("labels {0}: no segments (a Festival .lab file has one `END_TIME COLOUR PHONE` line per segment)")]
     NoSegments(PathBuf),
+    #[error(
+        "labels {0}: its lines look like `START END LABEL` (HTK, Audacity), not Festival's \
+         `END_TIME COLOUR PHONE`; convert it (one line per segment: its end time in seconds, \
+         any number, the phone)"
+    )]
+    StartEndLayout(PathBuf),
+    #[error("labels {path}: larger than {limit_mib} MiB, not a label file")]
+    TooLarge { path: PathBuf, limit_mib: u64 },
 }
+
+/// Largest label file read (bytes): an hour of speech has some 50 000 segments, about 1 MB.
+pub const MAX_LABEL_BYTES: u64 = 64 << 20;
 
 /// One labelled stretch of time, `[start_s, end_s)`.
 #[derive(Debug, Clone, PartialEq)]
@@ -80,13 +95,42 @@ pub fn is_vowel(phone: &str) -> bool {
     ARPABET_VOWELS.contains(&normalise_phone(phone).as_str())
 }
 
+/// Whether three-field lines read `START END LABEL` rather than `END_TIME COLOUR PHONE`:
+/// every second number at least the first, and each line starting where the previous one
+/// ended (a single line: starting at 0 and ending later). Festival's colour is a constant
+/// small number that no following line starts at.
+fn looks_like_start_end(pairs: &[(f64, f64)]) -> bool {
+    match pairs {
+        [] => false,
+        [(a, b)] => *a == 0.0 && b > a,
+        _ => {
+            pairs.iter().all(|(a, b)| b >= a)
+                && pairs.windows(2).all(|w| w[0].1 == w[1].0)
+                && pairs.iter().any(|(a, b)| b > a)
+        }
+    }
+}
+
 impl PhoneLabels {
     /// Read a Festival `.lab` file.
     pub fn read(path: &Path) -> Result<Self, LabelError> {
-        let bytes = std::fs::read(path).map_err(|source| LabelError::Read {
+        use std::io::Read;
+        let read_err = |source| LabelError::Read {
             path: path.to_path_buf(),
             source,
-        })?;
+        };
+        let mut bytes = Vec::new();
+        std::fs::File::open(path)
+            .map_err(read_err)?
+            .take(MAX_LABEL_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(read_err)?;
+        if bytes.len() as u64 > MAX_LABEL_BYTES {
+            return Err(LabelError::TooLarge {
+                path: path.to_path_buf(),
+                limit_mib: MAX_LABEL_BYTES >> 20,
+            });
+        }
         let text = String::from_utf8(bytes).map_err(|e| {
             let upto = &e.as_bytes()[..e.utf8_error().valid_up_to()];
             LabelError::Line {
@@ -113,6 +157,9 @@ impl PhoneLabels {
             message,
         };
         let mut segments: Vec<Segment> = Vec::new();
+        // (first, second) number of three-field lines, to recognise `START END LABEL` files.
+        let mut pairs: Vec<(f64, f64)> = Vec::new();
+        let mut two_field_lines = 0usize;
         let mut start = 0.0f64;
         for (i, raw) in lines.iter().enumerate().skip(first) {
             let number = i + 1;
@@ -155,14 +202,19 @@ impl PhoneLabels {
                     ),
                 ));
             }
-            if fields.len() == 3 && fields[1].parse::<f64>().is_err() {
-                return Err(err(
-                    number,
-                    format!(
-                        "colour field {:?} is not a number (`END_TIME COLOUR PHONE`)",
-                        fields[1]
-                    ),
-                ));
+            if fields.len() == 3 {
+                let second: f64 = fields[1].parse().map_err(|_| {
+                    err(
+                        number,
+                        format!(
+                            "colour field {:?} is not a number (`END_TIME COLOUR PHONE`)",
+                            fields[1]
+                        ),
+                    )
+                })?;
+                pairs.push((end, second));
+            } else {
+                two_field_lines += 1;
             }
             segments.push(Segment {
                 start_s: start,
@@ -174,6 +226,9 @@ impl PhoneLabels {
         if segments.is_empty() {
             return Err(LabelError::NoSegments(path.to_path_buf()));
         }
+        if two_field_lines == 0 && looks_like_start_end(&pairs) {
+            return Err(LabelError::StartEndLayout(path.to_path_buf()));
+        }
         Ok(PhoneLabels { segments })
     }
 
@@ -182,6 +237,11 @@ impl PhoneLabels {
         // Segments are sorted by their (non-decreasing) ends.
         let i = self.segments.partition_point(|s| s.end_s <= t_s);
         self.segments.get(i).filter(|s| s.start_s <= t_s)
+    }
+
+    /// Whether any segment is an ARPAbet vowel.
+    pub fn has_vowels(&self) -> bool {
+        self.segments.iter().any(|s| is_vowel(&s.phone))
     }
 
     /// End of the last segment (s).
@@ -216,10 +276,12 @@ pub fn segment_formants(track: &Track, labels: &PhoneLabels) -> Vec<SegmentForma
         .segments
         .iter()
         .map(|s| {
-            let voiced: Vec<&Frame> = track
-                .frames
+            // Frames are in time order: the segment's are one slice.
+            let first = track.frames.partition_point(|f| f.time_s < s.start_s);
+            let end = track.frames.partition_point(|f| f.time_s < s.end_s);
+            let voiced: Vec<&Frame> = track.frames[first..end.max(first)]
                 .iter()
-                .filter(|f| f.voiced && s.start_s <= f.time_s && f.time_s < s.end_s)
+                .filter(|f| f.voiced)
                 .collect();
             let mut f0: Vec<f64> = voiced.iter().filter_map(|f| f.f0_hz).collect();
             f0.sort_by(f64::total_cmp);

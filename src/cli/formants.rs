@@ -3,9 +3,7 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use vtinv::analysis::{
-    self, labels, AnalysisError, AnalysisSettings, ChannelSelect, Frame, PhoneLabels, Track,
-};
+use vtinv::analysis::{self, labels, AnalysisSettings, ChannelSelect, Frame, Track};
 use vtinv::io::IoError;
 
 #[derive(clap::Args)]
@@ -95,9 +93,10 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
             ("--segments", args.segments.as_deref()),
         ],
     )?;
-    super::probe_input(&args.input, &settings, channel)?;
+    let info = super::probe_input(&args.input, &settings, channel)?;
+    // Only --segments uses labels, so they are always asked for here.
     let labels = match &labels_path {
-        Some(p) => Some(PhoneLabels::read(p).map_err(AnalysisError::from)?),
+        Some(p) => super::load_labels(p, true, info.duration_s())?,
         None => None,
     };
     let mut outputs = super::Outputs::default();

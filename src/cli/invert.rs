@@ -6,7 +6,7 @@ use std::time::Instant;
 use vtinv::acoustics::{
     encode_wav, normalize_peak, synthesize, AreaFunction, Section, SynthesisSettings,
 };
-use vtinv::analysis::{AnalysisError, AnalysisSettings, ChannelSelect, PhoneLabels};
+use vtinv::analysis::{AnalysisSettings, ChannelSelect};
 use vtinv::codebook::{self, Codebook, ModelForward};
 use vtinv::eval::fixture::{synth_txy, FixtureOptions};
 use vtinv::eval::xrmb::{format_txy, Pellet, PelletTrack};
@@ -14,10 +14,6 @@ use vtinv::inverse::{self, Inversion, InversionSettings, Problem, Source};
 use vtinv::model::render;
 use vtinv::svg::{Panel, Svg};
 use vtinv::Error;
-
-/// How far (s) the end of the labels may be from the end of the recording before `invert`
-/// warns that they may belong to another recording.
-const LABEL_END_TOLERANCE_S: f64 = 0.1;
 
 /// The default codebook, embedded at build time (`codebooks/default.vtcb`), so the binary
 /// needs no data files.
@@ -173,8 +169,11 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     // Input checks first (WAV, codebook, model), before any work or output.
     let info = super::probe_input(&args.input, &analysis_settings, channel)?;
     let speaker = super::load_speaker(args.speaker.as_ref())?;
+    // A .lab file that was only found beside the WAV is used if it reads as labels of this
+    // recording, unless an output needs it.
+    let named = args.labels.is_some() || args.segments.is_some();
     let labels = match &labels_path {
-        Some(p) => Some(PhoneLabels::read(p).map_err(AnalysisError::from)?),
+        Some(p) => super::load_labels(p, named, info.duration_s())?,
         None => None,
     };
     let forward = ModelForward::new(&speaker)?;
@@ -206,15 +205,6 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     let mut inv = super::run_in(&pool, work)?;
     inv.codebook = codebook_name;
     if let (Some(labels), Some(path)) = (&labels, &labels_path) {
-        let (end, duration) = (labels.end_s(), info.duration_s());
-        // Frame times are window centres, so a few tens of ms either way is normal.
-        if (end - duration).abs() > LABEL_END_TOLERANCE_S {
-            eprintln!(
-                "warning: the labels {} end at {end:.3} s, the recording at {duration:.3} s: \
-                 are they this recording's? Frames outside the labels have no phone",
-                path.display()
-            );
-        }
         inverse::output::label_frames(&mut inv, labels, &path.display().to_string());
     }
     inv.summary.elapsed_s = start.elapsed().as_secs_f64();

@@ -260,3 +260,61 @@ pub fn analyse_for_inversion(
         }
     }
 }
+
+/// How far (s) the end of phone labels may be from the end of their recording before a
+/// warning says they may belong to another one (frame times are window centres, so a few
+/// tens of ms either way is normal).
+const LABEL_END_TOLERANCE_S: f64 = 0.1;
+/// Labels that end this much (s) after the recording are not its labels (or not in
+/// Festival's format): refused.
+const LABELS_PAST_END_S: f64 = 1.0;
+
+/// Phone labels at `path` for a recording of `duration_s`. `named`: the user asked for
+/// labels (`--labels`, or an output that needs them), so any problem is an error. Otherwise
+/// the file was only found beside the WAV and may be something else (a corpus transcript, say):
+/// a problem is a warning and the labels are not used.
+pub fn load_labels(
+    path: &Path,
+    named: bool,
+    duration_s: f64,
+) -> Result<Option<vtinv::analysis::PhoneLabels>, vtinv::Error> {
+    use vtinv::analysis::{AnalysisError, PhoneLabels};
+    let refuse = |e: vtinv::Error| -> Result<Option<PhoneLabels>, vtinv::Error> {
+        if named {
+            return Err(e);
+        }
+        eprintln!(
+            "warning: not using {} (found beside the WAV): {e}; name labels with --labels, or \
+             ignore the file with --no-labels",
+            path.display()
+        );
+        Ok(None)
+    };
+    let labels = match PhoneLabels::read(path) {
+        Ok(l) => l,
+        Err(e) => return refuse(AnalysisError::from(e).into()),
+    };
+    let end = labels.end_s();
+    if end > duration_s + LABELS_PAST_END_S {
+        return refuse(vtinv::Error::InvalidArgument(format!(
+            "the labels {} end at {end:.3} s, more than {LABELS_PAST_END_S} s after the \
+             recording ({duration_s:.3} s): they are not this recording's, or not in seconds",
+            path.display()
+        )));
+    }
+    if (end - duration_s).abs() > LABEL_END_TOLERANCE_S {
+        eprintln!(
+            "warning: the labels {} end at {end:.3} s, the recording at {duration_s:.3} s: are \
+             they this recording's? Frames outside the labels have no phone",
+            path.display()
+        );
+    }
+    if !labels.has_vowels() {
+        eprintln!(
+            "warning: the labels {} name no ARPAbet vowel (aa, ae, ah, ao, ... uw, in any case, \
+             with or without stress digits): the vowel figures will be empty",
+            path.display()
+        );
+    }
+    Ok(Some(labels))
+}

@@ -166,29 +166,31 @@ pub fn segment_articulation(
         .segments
         .iter()
         .map(|s| {
-            let inside = |f: &InversionFrame| s.start_s <= f.time_s && f.time_s < s.end_s;
+            // Frames are in time order: the segment's are one slice.
+            let first = inv.frames.partition_point(|f| f.time_s < s.start_s);
+            let end = inv
+                .frames
+                .partition_point(|f| f.time_s < s.end_s)
+                .max(first);
             let (lo, hi) = s.central_half();
             let mid = s.midpoint_s();
-            let frame = inv
-                .frames
-                .iter()
-                .enumerate()
-                .filter(|(_, f)| f.source == Source::Static && lo <= f.time_s && f.time_s <= hi)
-                .min_by(|a, b| {
-                    (a.1.time_s - mid)
-                        .abs()
-                        .total_cmp(&(b.1.time_s - mid).abs())
+            let frame = (first..end)
+                .filter(|&i| {
+                    let f = &inv.frames[i];
+                    f.source == Source::Static && lo <= f.time_s && f.time_s <= hi
                 })
-                .map(|(i, _)| i);
+                .min_by(|&a, &b| {
+                    let d = |i: usize| (inv.frames[i].time_s - mid).abs();
+                    d(a).total_cmp(&d(b))
+                });
             SegmentArticulation {
                 phone: s.phone.clone(),
                 vowel: crate::analysis::is_vowel(&s.phone),
                 start_s: s.start_s,
                 end_s: s.end_s,
-                static_frames: inv
-                    .frames
+                static_frames: inv.frames[first..end]
                     .iter()
-                    .filter(|f| f.source == Source::Static && inside(f))
+                    .filter(|f| f.source == Source::Static)
                     .count(),
                 frame,
             }
