@@ -15,6 +15,7 @@
 //! are recognised (each line starting where the previous one ended) and refused, not read
 //! with every phone shifted by one segment.
 
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use super::{Frame, Track, TRACKS};
@@ -68,6 +69,29 @@ impl Segment {
     /// Midpoint (s).
     pub fn midpoint_s(&self) -> f64 {
         0.5 * (self.start_s + self.end_s)
+    }
+
+    /// The indices of the time-ordered `frames` whose time (`time_of`) lies in the segment.
+    pub fn frame_range<T>(&self, frames: &[T], time_of: impl Fn(&T) -> f64) -> Range<usize> {
+        let first = frames.partition_point(|f| time_of(f) < self.start_s);
+        let end = frames.partition_point(|f| time_of(f) < self.end_s);
+        first..end.max(first)
+    }
+
+    /// The frame the segment is measured at: of its frames that `usable` accepts, the one
+    /// nearest its midpoint within its central half (the first of two equally near).
+    pub fn measured_frame<T>(
+        &self,
+        frames: &[T],
+        time_of: impl Fn(&T) -> f64,
+        usable: impl Fn(&T) -> bool,
+    ) -> Option<usize> {
+        let (lo, hi) = self.central_half();
+        let mid = self.midpoint_s();
+        let off_mid = |i: usize| (time_of(&frames[i]) - mid).abs();
+        self.frame_range(frames, &time_of)
+            .filter(|&i| usable(&frames[i]) && (lo..=hi).contains(&time_of(&frames[i])))
+            .min_by(|&a, &b| off_mid(a).total_cmp(&off_mid(b)))
     }
 }
 
@@ -276,10 +300,8 @@ pub fn segment_formants(track: &Track, labels: &PhoneLabels) -> Vec<SegmentForma
         .segments
         .iter()
         .map(|s| {
-            // Frames are in time order: the segment's are one slice.
-            let first = track.frames.partition_point(|f| f.time_s < s.start_s);
-            let end = track.frames.partition_point(|f| f.time_s < s.end_s);
-            let voiced: Vec<&Frame> = track.frames[first..end.max(first)]
+            let time_of = |f: &Frame| f.time_s;
+            let voiced: Vec<&Frame> = track.frames[s.frame_range(&track.frames, time_of)]
                 .iter()
                 .filter(|f| f.voiced)
                 .collect();
@@ -296,11 +318,9 @@ pub fn segment_formants(track: &Track, labels: &PhoneLabels) -> Vec<SegmentForma
                 .copied()
                 .filter(|f| lo <= f.time_s && f.time_s <= hi)
                 .collect();
-            let mid = s.midpoint_s();
-            let midpoint_hz = central
-                .iter()
-                .min_by(|a, b| (a.time_s - mid).abs().total_cmp(&(b.time_s - mid).abs()))
-                .map_or([None; TRACKS], |f| f.formants_hz);
+            let midpoint_hz = s
+                .measured_frame(&track.frames, time_of, |f| f.voiced)
+                .map_or([None; TRACKS], |i| track.frames[i].formants_hz);
             let mut central_mean_hz = [None; TRACKS];
             for (k, out) in central_mean_hz.iter_mut().enumerate() {
                 let values: Vec<f64> = central.iter().filter_map(|f| f.formants_hz[k]).collect();

@@ -166,33 +166,18 @@ pub fn segment_articulation(
         .segments
         .iter()
         .map(|s| {
-            // Frames are in time order: the segment's are one slice.
-            let first = inv.frames.partition_point(|f| f.time_s < s.start_s);
-            let end = inv
-                .frames
-                .partition_point(|f| f.time_s < s.end_s)
-                .max(first);
-            let (lo, hi) = s.central_half();
-            let mid = s.midpoint_s();
-            let frame = (first..end)
-                .filter(|&i| {
-                    let f = &inv.frames[i];
-                    f.source == Source::Static && lo <= f.time_s && f.time_s <= hi
-                })
-                .min_by(|&a, &b| {
-                    let d = |i: usize| (inv.frames[i].time_s - mid).abs();
-                    d(a).total_cmp(&d(b))
-                });
+            let time_of = |f: &InversionFrame| f.time_s;
+            let is_static = |f: &InversionFrame| f.source == Source::Static;
             SegmentArticulation {
                 phone: s.phone.clone(),
                 vowel: crate::analysis::is_vowel(&s.phone),
                 start_s: s.start_s,
                 end_s: s.end_s,
-                static_frames: inv.frames[first..end]
+                static_frames: inv.frames[s.frame_range(&inv.frames, time_of)]
                     .iter()
-                    .filter(|f| f.source == Source::Static)
+                    .filter(|f| is_static(f))
                     .count(),
-                frame,
+                frame: s.measured_frame(&inv.frames, time_of, is_static),
             }
         })
         .collect()
