@@ -70,16 +70,12 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
         .map_or(ChannelSelect::Mix, ChannelSelect::Index);
 
     // The labels of --segments: named, or beside the WAV.
-    let labels_path = args.segments.as_ref().and(
-        args.labels
-            .clone()
-            .or_else(|| Some(args.input.with_extension("lab")).filter(|p| p.is_file())),
-    );
+    let labels_path = args
+        .segments
+        .as_ref()
+        .and_then(|_| super::labels_file(args.labels.as_deref(), &args.input));
     if args.segments.is_some() && labels_path.is_none() {
-        return Err(vtinv::Error::InvalidArgument(format!(
-            "--segments needs phone labels: --labels FILE.lab, or {} beside the WAV",
-            args.input.with_extension("lab").display()
-        )));
+        return Err(super::segments_need_labels(&args.input, false));
     }
     // Everything that can be wrong with the input is found before any output file exists.
     super::check_files(

@@ -99,17 +99,6 @@ pub struct InvertArgs {
     pub quiet: bool,
 }
 
-/// The labels to use: `--labels`, else the `.lab` file beside the WAV (unless `--no-labels`).
-fn labels_path(args: &InvertArgs) -> Option<PathBuf> {
-    if args.no_labels {
-        return None;
-    }
-    args.labels.clone().or_else(|| {
-        let beside = args.input.with_extension("lab");
-        beside.is_file().then_some(beside)
-    })
-}
-
 pub fn run(args: InvertArgs) -> Result<(), Error> {
     let start = Instant::now();
     if !(args.step_ms.is_finite() && args.step_ms >= 1.0 && args.step_ms <= 100.0) {
@@ -138,7 +127,9 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
     let channel = args
         .channel
         .map_or(ChannelSelect::Mix, ChannelSelect::Index);
-    let labels_path = labels_path(&args);
+    let labels_path = (!args.no_labels)
+        .then(|| super::labels_file(args.labels.as_deref(), &args.input))
+        .flatten();
     super::check_files(
         &[
             ("INPUT", Some(&args.input)),
@@ -155,15 +146,7 @@ pub fn run(args: InvertArgs) -> Result<(), Error> {
         ],
     )?;
     if args.segments.is_some() && labels_path.is_none() {
-        return Err(Error::InvalidArgument(format!(
-            "--segments needs phone labels: --labels FILE.lab, or {} beside the WAV{}",
-            args.input.with_extension("lab").display(),
-            if args.no_labels {
-                " (and no --no-labels)"
-            } else {
-                ""
-            }
-        )));
+        return Err(super::segments_need_labels(&args.input, args.no_labels));
     }
     let pool = super::thread_pool(args.threads)?;
     // Input checks first (WAV, codebook, model), before any work or output.
@@ -469,8 +452,6 @@ fn resynthesise(path: &Path, inv: &Inversion, duration_s: f64) -> Result<Option<
     encode_wav(path, &samples, 16000).map(Some)
 }
 
-/// Formant tracks (measured dots, model lines) over time, and midsagittal shapes at up to
-/// four instants spread over the static frames.
 /// With phone labels: vowel segments shaded behind the tracks, every phone written along the
 /// top (from the frames' phones; a segment spans its frames, half a frame step either side).
 fn phone_segments(svg: &mut Svg, panel: &Panel, inv: &Inversion) {
@@ -508,6 +489,8 @@ fn phone_segments(svg: &mut Svg, panel: &Panel, inv: &Inversion) {
     }
 }
 
+/// Formant tracks (measured dots, model lines) over time, and midsagittal shapes at up to
+/// four instants spread over the static frames.
 fn picture(forward: &ModelForward, inv: &Inversion, input: &Path) -> String {
     let mut svg = Svg::new(1200.0, 640.0);
     let t_end = inv.frames.last().map_or(1.0, |f| f.time_s).max(0.1);

@@ -269,6 +269,24 @@ const LABEL_END_TOLERANCE_S: f64 = 0.1;
 /// Festival's format): refused.
 const LABELS_PAST_END_S: f64 = 1.0;
 
+/// The label file to use: the one named, else the `.lab` file beside `input` (same stem), if
+/// there is one.
+pub fn labels_file(named: Option<&Path>, input: &Path) -> Option<PathBuf> {
+    named.map(Path::to_path_buf).or_else(|| {
+        let beside = input.with_extension("lab");
+        beside.is_file().then_some(beside)
+    })
+}
+
+/// The error of `--segments` without labels.
+pub fn segments_need_labels(input: &Path, ignored: bool) -> vtinv::Error {
+    vtinv::Error::InvalidArgument(format!(
+        "--segments needs phone labels: --labels FILE.lab, or {} beside the WAV{}",
+        input.with_extension("lab").display(),
+        if ignored { " (and no --no-labels)" } else { "" }
+    ))
+}
+
 /// Phone labels at `path` for a recording of `duration_s`. `named`: the user asked for
 /// labels (`--labels`, or an output that needs them), so any problem is an error. Otherwise
 /// the file was only found beside the WAV and may be something else (a corpus transcript, say):
