@@ -2,8 +2,10 @@
 //!
 //! Every output file is written to a temporary file in the same directory and renamed into
 //! place only when complete, so an interrupted or failed command never leaves a half-written
-//! file that looks valid. A symlink is followed (its target is replaced); a device or FIFO
-//! (`/dev/stdout`, a pipe) is written in place.
+//! file that looks valid. A symlink, or a chain of them, is followed (the file at its end is
+//! replaced); a device, FIFO or descriptor path (`/dev/null`, a pipe, `/dev/fd/3`) is written
+//! in place; `-` and `/dev/stdout` write through the process's standard output itself, after
+//! what was printed there (see [`stdout_holds_output`]).
 
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
@@ -39,12 +41,32 @@ impl IoError {
     }
 }
 
+/// Longest file-name prefix (bytes) a temporary file takes from its target's name: file names
+/// are limited to 255 bytes, and the dot, process id, counter and `.tmp` add up to 32.
+const TEMP_NAME_PREFIX_BYTES: usize = 200;
+
+/// The temporary file of `path`: hidden, in the same directory (so the rename stays on one
+/// file system), named after the target but short enough for any target name the file
+/// system accepts, and unique within the process (outputs are written in parallel).
 fn temp_path_for(path: &Path) -> PathBuf {
-    let name = path
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let mut name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".to_string());
-    let tmp = format!(".{name}.{}.tmp", std::process::id());
+    if name.len() > TEMP_NAME_PREFIX_BYTES {
+        let mut end = TEMP_NAME_PREFIX_BYTES;
+        while !name.is_char_boundary(end) {
+            end -= 1;
+        }
+        name.truncate(end);
+    }
+    let tmp = format!(
+        ".{name}.{}.{}.tmp",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    );
     match path.parent() {
         Some(dir) if !dir.as_os_str().is_empty() => dir.join(tmp),
         _ => PathBuf::from(tmp),
@@ -89,6 +111,70 @@ impl Drop for StagedFile {
     }
 }
 
+/// Symlinks followed at most (as the kernel's own limit): a longer chain is a loop.
+const MAX_SYMLINK_HOPS: usize = 40;
+
+/// `path` with every symlink of a chain followed (relative targets against the link's own
+/// directory); the end may not exist yet (a dangling link names the file to create).
+fn resolve_symlinks(path: &Path) -> std::io::Result<PathBuf> {
+    let mut current = path.to_path_buf();
+    for _ in 0..MAX_SYMLINK_HOPS {
+        match fs::read_link(&current) {
+            Ok(target) => {
+                current = match current.parent() {
+                    Some(dir) if target.is_relative() => dir.join(target),
+                    _ => target,
+                };
+            }
+            Err(_) => return Ok(current),
+        }
+    }
+    Err(std::io::Error::other(
+        "too many levels of symbolic links (a loop?)",
+    ))
+}
+
+/// Set once an output file has been written to standard output.
+static STDOUT_HOLDS_OUTPUT: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
+/// Whether an output file went to standard output (`-` or `/dev/stdout`): messages meant for
+/// a person then go to stderr, so that the output stays what a program reading it expects.
+pub fn stdout_holds_output() -> bool {
+    STDOUT_HOLDS_OUTPUT.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// An output path that means one of the process's standard streams.
+#[derive(Debug, Clone, Copy)]
+enum StdStream {
+    Out,
+    Err,
+}
+
+impl StdStream {
+    fn of(path: &Path) -> Option<StdStream> {
+        match path.to_str()? {
+            "-" | "/dev/stdout" | "/dev/fd/1" | "/proc/self/fd/1" => Some(StdStream::Out),
+            "/dev/stderr" | "/dev/fd/2" | "/proc/self/fd/2" => Some(StdStream::Err),
+            _ => None,
+        }
+    }
+
+    /// A duplicate of the stream's descriptor: it shares the stream's file position.
+    fn file(self) -> std::io::Result<File> {
+        use std::os::fd::AsFd;
+        let fd = match self {
+            StdStream::Out => {
+                STDOUT_HOLDS_OUTPUT.store(true, std::sync::atomic::Ordering::Relaxed);
+                std::io::stdout().flush()?;
+                std::io::stdout().as_fd().try_clone_to_owned()?
+            }
+            StdStream::Err => std::io::stderr().as_fd().try_clone_to_owned()?,
+        };
+        Ok(File::from(fd))
+    }
+}
+
 /// Write a file atomically: `fill` writes into a buffered temporary file, which is flushed,
 /// synced and renamed to `path` only if `fill` succeeds. On any error the temporary file is
 /// removed and `path` is left untouched.
@@ -111,18 +197,19 @@ where
     E: From<IoError>,
     F: FnOnce(&mut BufWriter<File>) -> Result<(), E>,
 {
-    // A symlink is followed: the file it points to is replaced, not the link.
-    let resolved;
-    let path = match fs::read_link(path) {
-        Ok(target) => {
-            resolved = match path.parent() {
-                Some(dir) if target.is_relative() => dir.join(target),
-                _ => target,
-            };
-            resolved.as_path()
-        }
-        Err(_) => path,
-    };
+    // Standard output (`-`, /dev/stdout) is written through the process's own descriptor,
+    // after whatever was printed there before, whether it is a terminal, a pipe or a file.
+    if let Some(stream) = StdStream::of(path) {
+        let file = stream.file().map_err(|e| IoError::write(path, e))?;
+        return write_in_place(path, file, fill);
+    }
+    // Other descriptors and devices (/dev/fd/3, /proc/self/fd/3, /dev/null) are written in
+    // place: renaming over what such a link resolves to would take the file away from the
+    // descriptor that holds it.
+    let in_place = path.starts_with("/dev") || path.starts_with("/proc");
+    // A chain of symlinks is followed to its end: the file it points to is replaced, not a link.
+    let resolved = resolve_symlinks(path).map_err(|e| IoError::write(path, e))?;
+    let path = if in_place { path } else { resolved.as_path() };
     if let Ok(m) = fs::metadata(path) {
         if m.is_dir() {
             return Err(E::from(IoError::write(
@@ -130,22 +217,15 @@ where
                 std::io::Error::new(std::io::ErrorKind::InvalidInput, "is a directory"),
             )));
         }
-        if !m.is_file() {
+        if !m.is_file() || in_place {
             // A device or FIFO (/dev/stdout, /dev/null, a pipe): written in place. Renaming a
             // temporary file over it would replace the device node itself.
             let file = fs::OpenOptions::new()
                 .write(true)
+                .truncate(m.is_file())
                 .open(path)
                 .map_err(|e| IoError::write(path, e))?;
-            let mut writer = BufWriter::new(file);
-            fill(&mut writer)?;
-            writer
-                .flush()
-                .map_err(|e| E::from(IoError::write(path, e)))?;
-            return Ok(StagedFile {
-                tmp: None,
-                path: path.to_path_buf(),
-            });
+            return write_in_place(path, file, fill);
         }
     }
     let tmp = temp_path_for(path);
@@ -164,6 +244,23 @@ where
         .map_err(|e| IoError::write(path, e))?;
     drop(writer);
     Ok(staged)
+}
+
+/// Fill an output that cannot be staged (a stream or a device) directly; nothing to commit.
+fn write_in_place<E, F>(path: &Path, file: File, fill: F) -> Result<StagedFile, E>
+where
+    E: From<IoError>,
+    F: FnOnce(&mut BufWriter<File>) -> Result<(), E>,
+{
+    let mut writer = BufWriter::new(file);
+    fill(&mut writer)?;
+    writer
+        .flush()
+        .map_err(|e| E::from(IoError::write(path, e)))?;
+    Ok(StagedFile {
+        tmp: None,
+        path: path.to_path_buf(),
+    })
 }
 
 /// Check, before any work, that `path` can be an output file: not a directory, in an existing
@@ -214,8 +311,35 @@ pub fn read_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
             std::io::Error::new(std::io::ErrorKind::InvalidInput, "is a directory"),
         ));
     }
-    fs::read(path).map_err(|e| IoError::read(path, e))
+    let is_file = fs::metadata(path).is_ok_and(|m| m.is_file());
+    if is_file {
+        return fs::read(path).map_err(|e| IoError::read(path, e));
+    }
+    // A pipe or a device (/dev/stdin, `<(...)`) has no size and may never end (/dev/zero):
+    // read it up to a bound instead of until memory runs out.
+    use std::io::Read;
+    let file = File::open(path).map_err(|e| IoError::read(path, e))?;
+    let mut bytes = Vec::new();
+    file.take(MAX_STREAM_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| IoError::read(path, e))?;
+    if bytes.len() as u64 > MAX_STREAM_BYTES {
+        return Err(IoError::read(
+            path,
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!(
+                    "a pipe or device longer than {} MiB (endless?); save it to a file first",
+                    MAX_STREAM_BYTES >> 20
+                ),
+            ),
+        ));
+    }
+    Ok(bytes)
 }
+
+/// Most bytes read from an input that is a pipe or a device rather than a file.
+pub const MAX_STREAM_BYTES: u64 = 256 << 20;
 
 /// Read a whole text file, with the path in the error.
 pub fn read_text(path: &Path) -> Result<String, IoError> {
@@ -254,6 +378,29 @@ mod tests {
         );
         write_bytes_atomic(&target, b"whole").unwrap();
         assert_eq!(fs::read(&target).unwrap(), b"whole");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Review finding (session 13): an output whose name was near the 255-byte limit failed,
+    /// because its temporary file's name was longer than the limit.
+    #[test]
+    fn a_target_name_at_the_length_limit_is_written() {
+        let dir = std::env::temp_dir().join(format!("vtinv-io-long-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        // 255 bytes, with multi-byte characters across the truncation point.
+        let name = format!("{}{}.json", "é".repeat(101), "x".repeat(48));
+        assert_eq!(name.len(), 255);
+        let target = dir.join(&name);
+        write_bytes_atomic(&target, b"whole").unwrap();
+        assert_eq!(fs::read(&target).unwrap(), b"whole");
+        assert_eq!(
+            fs::read_dir(&dir).unwrap().count(),
+            1,
+            "temporary file left"
+        );
+        let (a, b) = (temp_path_for(&target), temp_path_for(&target));
+        assert_ne!(a, b, "two temporary files of one target share a name");
+        assert!(a.file_name().unwrap().len() <= 255);
         fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -1,6 +1,6 @@
 //! The `vtinv` command line: a thin layer over the library. Every error is printed as
 //! `error: ...` on stderr with exit code 2 (clap's usage errors also exit with 2); `invert
-//! --dir` exits with 1 when it skipped some files and wrote the others.
+//! --dir` and `eval --dir` exit with 1 when they skipped some inputs and did the others.
 
 // Numerical code: `!(a > b)` is the NaN-rejecting comparison, on purpose, and index loops over
 // parallel arrays read closer to the formulas than iterator chains.
@@ -58,13 +58,32 @@ fn main() -> ExitCode {
             Ok(cli::invert::Completion::Partial) => return ExitCode::from(1),
             other => other.map(|_| ()),
         },
-        Command::Eval(args) => cli::eval::run(args),
+        Command::Eval(args) => match cli::eval::run(args) {
+            // Some tasks of a --dir were skipped, the others scored: exit 1.
+            Ok(cli::invert::Completion::Partial) => return ExitCode::from(1),
+            other => other.map(|_| ()),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("error: {error}");
+            eprintln!("error: {}", printable(&error.to_string()));
             ExitCode::from(2)
         }
     }
+}
+
+/// A message with control characters (other than line breaks and tabs) escaped: error
+/// messages quote pieces of the input (a TOML excerpt, a file name), which may be binary.
+fn printable(message: &str) -> String {
+    message
+        .chars()
+        .map(|c| {
+            if c.is_control() && c != '\n' && c != '\t' {
+                c.escape_unicode().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
 }

@@ -470,3 +470,335 @@ fn wav_chunk_layouts_get_accurate_messages() {
     .unwrap();
     assert_eq!(vtinv::analysis::probe_wav(&padded).unwrap().frames, 1600);
 }
+
+/// `vtinv args` with stdout redirected to the file `out` (as `> out` in a shell).
+fn vtinv_stdout_to(args: &[&str], out: &Path) -> Output {
+    let file = std::fs::File::create(out).unwrap();
+    Command::new(env!("CARGO_BIN_EXE_vtinv"))
+        .args(args)
+        .stdout(Stdio::from(file))
+        .output()
+        .expect("run vtinv")
+}
+
+/// Review finding (session 14): in a chain of symlinks only the first link was followed, so
+/// the middle link was replaced by a regular file and the real file kept its old contents.
+#[test]
+fn a_chain_of_symlinks_is_written_through_to_its_end() {
+    let dir = temp_dir("symlink-chain");
+    let real = dir.join("real.json");
+    std::fs::write(&real, b"old").unwrap();
+    std::os::unix::fs::symlink("real.json", dir.join("l1.json")).unwrap();
+    std::os::unix::fs::symlink("l1.json", dir.join("l2.json")).unwrap();
+    let l2 = dir.join("l2.json");
+    let o = vtinv(&["simulate", "--duration", "0.02", "--out", s(&l2)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for link in ["l1.json", "l2.json"] {
+        let m = std::fs::symlink_metadata(dir.join(link)).unwrap();
+        assert!(m.file_type().is_symlink(), "{link} was replaced");
+    }
+    let text = std::fs::read_to_string(&real).unwrap();
+    assert!(
+        text.starts_with('{'),
+        "the real file was not written: {text:?}"
+    );
+    // A loop of links is refused with a clear message, nothing created.
+    std::os::unix::fs::symlink("loop_b", dir.join("loop_a")).unwrap();
+    std::os::unix::fs::symlink("loop_a", dir.join("loop_b")).unwrap();
+    let looped = dir.join("loop_a");
+    let o = vtinv(&["simulate", "--duration", "0.02", "--out", s(&looped)]);
+    assert_clean_error(&o, "symbolic links");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Review finding (session 14): `--out /dev/stdout` failed whenever stdout was a file
+/// (`> out.json`), and the summary was mixed into the output on a pipe. `-` and /dev/stdout
+/// now write through standard output and the summary goes to stderr.
+#[test]
+fn an_output_on_stdout_is_clean_and_the_summary_goes_to_stderr() {
+    let dir = temp_dir("stdout-output");
+    let wav = vowel_wav(&dir);
+    for target in ["-", "/dev/stdout"] {
+        let out = dir.join("redirected.json");
+        let o = vtinv_stdout_to(&["simulate", "--duration", "0.02", "--out", target], &out);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{target}: {stderr}");
+        let text = std::fs::read_to_string(&out).unwrap();
+        let json: serde_json::Value = serde_json::from_str(&text)
+            .unwrap_or_else(|e| panic!("{target}: stdout is not the JSON alone ({e})"));
+        assert!(json.get("frames").is_some(), "{target}");
+        assert!(
+            stderr.contains("simulated 0.020 s"),
+            "{target}: summary not on stderr"
+        );
+        let out = dir.join("formants.csv");
+        let o = vtinv_stdout_to(&["formants", s(&wav), "--out", target], &out);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let csv = std::fs::read_to_string(&out).unwrap();
+        assert!(csv.starts_with("time_s,"), "{target}: {csv:.80}");
+    }
+    assert!(!dir.join("-").exists(), "a file named - was written");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Review finding (session 14): `invert --txy` on a recording of one or two analysis frames
+/// failed after the whole inversion ("trajectories end before the first frame": its frames
+/// span no tick of the XRMB clock); such a `.txy` is now skipped with a note, as for a
+/// recording with nothing inverted, and the note says which of the two it is.
+#[test]
+fn a_txy_with_no_xrmb_frame_is_skipped_with_a_note() {
+    let dir = temp_dir("short-txy");
+    let wav = dir.join("short.wav");
+    // 900 samples at 16 kHz: a single analysis frame (at 28.1 ms), whose span of one instant
+    // holds no tick of the XRMB clock (27.5, 34.3 ms, ...).
+    write_wav_16bit(
+        &wav,
+        &steady_vowel(&MALE_VOWELS[2].1, 120.0, 900.0 / 16_000.0, 16_000),
+        16_000,
+    )
+    .unwrap();
+    let txy = dir.join("short.txy");
+    let json = dir.join("short.json");
+    let o = vtinv(&[
+        "invert",
+        s(&wav),
+        "--quiet",
+        "--txy",
+        s(&txy),
+        "--out",
+        s(&json),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(!txy.exists(), "a .txy without frames was written");
+    assert!(json.exists(), "the result was not written");
+    assert!(stderr.contains("span no XRMB frame"), "{stderr}");
+    // A recording whose voiced frames could not be inverted is not called unvoiced.
+    let dc = dir.join("dc.wav");
+    write_wav_16bit(&dc, &vec![0.6; 16_000], 16_000).unwrap();
+    let o = vtinv(&["invert", s(&dc), "--quiet", "--txy", s(&txy)]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        !stderr.contains("was voiced") && stderr.contains("could be inverted"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Review finding (session 14): `--max-formant auto` failed on 8-10 kHz recordings, blaming a
+/// maximum formant the user never gave: its search tried ceilings above the Nyquist frequency.
+/// It now searches up to Nyquist, and below 8.6 kHz says that the automatic ceiling cannot work.
+#[test]
+fn the_automatic_ceiling_fits_low_sample_rates() {
+    let dir = temp_dir("auto-ceiling");
+    for (rate, works) in [(10_000u32, true), (8_000, false)] {
+        let wav = dir.join(format!("r{rate}.wav"));
+        write_wav_16bit(
+            &wav,
+            &steady_vowel(&MALE_VOWELS[2].1, 120.0, 0.3, rate),
+            rate,
+        )
+        .unwrap();
+        let o = vtinv(&["invert", s(&wav), "--quiet", "--max-formant", "auto"]);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        if works {
+            assert!(o.status.success(), "{rate} Hz: {stderr}");
+            let stdout = String::from_utf8_lossy(&o.stdout);
+            let ceiling: f64 = stdout
+                .lines()
+                .find_map(|l| l.split("(max formant): ").nth(1))
+                .and_then(|v| v.trim_end_matches(" Hz").parse().ok())
+                .unwrap_or_else(|| panic!("no ceiling in {stdout}"));
+            assert!(ceiling <= rate as f64 / 2.0, "{ceiling} Hz");
+        } else {
+            assert_clean_error(&o, "automatic ceiling");
+            assert!(stderr.contains("--max-formant 3600"), "{stderr}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Review finding (session 14): `articulate` had no limit on the simulated time (a valid
+/// 4-line sequence ran 660 s of speech into a 955 MB JSON); it now stops at `simulate`'s 60 s.
+#[test]
+fn articulate_refuses_a_sequence_longer_than_a_minute() {
+    let dir = temp_dir("long-sequence");
+    let toml = dir.join("long.toml");
+    std::fs::write(
+        &toml,
+        "hold_ms = 60000\n[[target]]\ntime_ms = 0\nphone = \"a\"\n[[target]]\ntime_ms = 600000\nphone = \"i\"\n",
+    )
+    .unwrap();
+    let out = dir.join("long.json");
+    let o = vtinv(&["articulate", s(&toml), "--out", s(&out)]);
+    assert_clean_error(&o, "at most 60 s");
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Inverts `wav` into `dir/a.txy` and `dir/a.json`, the inputs of an `eval` run.
+fn invert_to_txy_and_estimate(dir: &Path, wav: &Path) -> (PathBuf, PathBuf) {
+    let (txy, est) = (dir.join("a.txy"), dir.join("a.json"));
+    let o = vtinv(&[
+        "invert",
+        s(wav),
+        "--quiet",
+        "--txy",
+        s(&txy),
+        "--out",
+        s(&est),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    (txy, est)
+}
+
+/// Review findings (session 14): options that do nothing in the combination given were
+/// silently ignored (`invert FILE --out-dir`, `eval --estimate` with `--codebook` or
+/// `--allow-jaw-through-teeth`), and `simulate` ran a whole step for a shorter --duration.
+#[test]
+fn options_that_would_be_ignored_are_refused() {
+    let dir = temp_dir("ignored-options");
+    let wav = vowel_wav(&dir);
+    let out_dir = dir.join("out");
+    let o = vtinv(&["invert", s(&wav), "--out-dir", s(&out_dir), "--quiet"]);
+    assert_clean_error(&o, "--out-dir goes with --dir");
+    assert!(!out_dir.exists());
+    let (txy, est) = invert_to_txy_and_estimate(&dir, &wav);
+    let scored = vtinv(&["eval", "--txy", s(&txy), "--estimate", s(&est)]);
+    assert!(
+        scored.status.success(),
+        "{}",
+        String::from_utf8_lossy(&scored.stderr)
+    );
+    for extra in [
+        &["--codebook", "codebooks/default.vtcb"][..],
+        &["--allow-jaw-through-teeth"][..],
+    ] {
+        let mut args = vec!["eval", "--txy", s(&txy), "--estimate", s(&est)];
+        args.extend_from_slice(extra);
+        assert_clean_error(&vtinv(&args), "--estimate scores");
+    }
+    let o = vtinv(&["simulate", "--step-ms", "20", "--duration", "0.001"]);
+    assert_clean_error(&o, "shorter than one step");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `vtinv args` with `input` written to its stdin through a pipe.
+fn vtinv_piped(args: &[&str], input: &[u8]) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_vtinv"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run vtinv");
+    use std::io::Write;
+    // The reader may refuse before reading: a closed pipe is not an error here.
+    let _ = child.stdin.take().expect("stdin").write_all(input);
+    child.wait_with_output().expect("wait for vtinv")
+}
+
+/// Review findings (session 14): a WAV from a pipe was called "empty (0 bytes)", and inputs
+/// that never end (/dev/zero as a codebook, a sequence, a tube) were read until memory ran
+/// out. A WAV pipe is refused with the advice to save it; other streams are read up to
+/// 256 MiB, and a pipe of text still works.
+#[test]
+fn pipes_and_endless_inputs_get_clear_messages() {
+    let dir = temp_dir("streams");
+    let wav = vowel_wav(&dir);
+    let piped = vtinv_piped(&["formants", "/dev/stdin"], &std::fs::read(&wav).unwrap());
+    assert_clean_error(&piped, "pipe or a device");
+    // The same WAV redirected from its file is a file, and is read.
+    let redirected = Command::new(env!("CARGO_BIN_EXE_vtinv"))
+        .args(["formants", "/dev/stdin"])
+        .stdin(Stdio::from(std::fs::File::open(&wav).unwrap()))
+        .output()
+        .unwrap();
+    assert!(
+        redirected.status.success(),
+        "{}",
+        String::from_utf8_lossy(&redirected.stderr)
+    );
+    for args in [
+        &["codebook", "info", "/dev/zero"][..],
+        &["articulate", "/dev/zero"][..],
+        &["tube", "/dev/zero"][..],
+    ] {
+        assert_clean_error(&vtinv(args), "longer than 256 MiB");
+    }
+    let tube = vtinv_piped(&["tube", "/dev/stdin", "--json"], b"17,2\n");
+    assert!(tube.status.success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Review findings (session 14): messages that named an internal setting or the wrong cause:
+/// `--f0-max 1000` was told about the "pitch low-pass", a one-frame `.txy` that its estimates
+/// "do not overlap" it.
+#[test]
+fn messages_name_the_option_and_the_cause() {
+    let dir = temp_dir("messages");
+    let wav = vowel_wav(&dir);
+    let o = vtinv(&["formants", s(&wav), "--f0-max", "1000"]);
+    assert_clean_error(&o, "`--f0-max` below");
+    let (txy, est) = invert_to_txy_and_estimate(&dir, &wav);
+    let first_line: String = std::fs::read_to_string(&txy)
+        .unwrap()
+        .lines()
+        .next()
+        .unwrap()
+        .to_string();
+    let one = dir.join("one.txy");
+    std::fs::write(&one, first_line + "\n").unwrap();
+    let o = vtinv(&["eval", "--txy", s(&one), "--estimate", s(&est)]);
+    assert_clean_error(&o, "has 1 frame(s)");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Review finding (session 14): `tube` dropped a lossless tube's F1 below 100 Hz (every
+/// formant number shifted by one) and cut the list at five without saying so.
+#[test]
+fn tube_reports_a_low_f1_and_says_when_the_list_is_cut() {
+    let dir = temp_dir("tube");
+    let long = dir.join("l100.csv");
+    std::fs::write(&long, "100,2\n").unwrap();
+    let o = vtinv(&["tube", s(&long), "--lossless"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Quarter-wave resonances of 1 m: c / 4L = 87.5 Hz at c = 35 000 cm/s, then odd multiples.
+    let f1: f64 = out
+        .lines()
+        .find_map(|l| l.strip_prefix("F1"))
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!((f1 - 87.5).abs() < 1.0, "F1 {f1} Hz");
+    assert!(out.contains("there may be more"), "{out}");
+    let short = dir.join("t17.csv");
+    std::fs::write(&short, "17,2\n").unwrap();
+    let o = vtinv(&["tube", s(&short)]);
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("there may be more"));
+    let o = vtinv(&["tube", s(&short), "--max-freq", "8000"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("there may be more"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Review finding (session 14): a binary file given as a sequence had its NUL and control
+/// bytes echoed raw to the terminal inside the TOML error's excerpt; they are escaped.
+#[test]
+fn control_bytes_of_an_input_are_escaped_in_errors() {
+    let dir = temp_dir("control-bytes");
+    let toml = dir.join("b.toml");
+    std::fs::write(&toml, b"\x00\x01\x02").unwrap();
+    let o = vtinv(&["articulate", s(&toml)]);
+    assert_clean_error(&o, "TOML");
+    assert!(
+        !o.stderr
+            .iter()
+            .any(|&b| b < 0x20 && b != b'\n' && b != b'\t'),
+        "{:?}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("\\u{1}"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -189,3 +189,47 @@ fn duplicated_shard_is_refused() {
     );
     assert!(!e.to_string().contains("[]"), "{e}");
 }
+
+/// Review finding (session 14): a file whose checksum holds but whose values no build writes
+/// (an activation of NaN, 1e30 or -5; a formant of NaN, infinity or 3e38 in a valid entry) was
+/// accepted and used. Each is refused, naming the entry.
+#[test]
+fn impossible_values_under_a_valid_checksum_are_refused() {
+    let dir = tmp_dir("values");
+    let p = small(&dir, "a.vcb", None, &ToyModel::new(6, 10));
+    let cb = read(&p).unwrap();
+    let bytes = std::fs::read(&p).unwrap();
+    let words = cb.layout().record_words();
+    let header_len = bytes.len() - 4 - cb.len() * 4 * words;
+    let valid = (0..cb.len()).find(|&i| cb.flags(i).is_valid()).unwrap();
+    let record = header_len + valid * 4 * words;
+    let formant0 = record + 4 * (cb.layout().muscle_names.len() + cb.layout().n_sections + 1);
+    let patched = |offset: usize, value: f32| -> PathBuf {
+        let mut b = bytes.clone();
+        b[offset..offset + 4].copy_from_slice(&value.to_le_bytes());
+        let n = b.len() - 4;
+        let crc = crc32fast::hash(&b[..n]);
+        b[n..].copy_from_slice(&crc.to_le_bytes());
+        let q = dir.join(format!("patched_{offset}_{}.vcb", value.to_bits()));
+        std::fs::write(&q, &b).unwrap();
+        q
+    };
+    for (offset, value, expect) in [
+        (record, f32::NAN, "activation"),
+        (record, 1e30, "activation"),
+        (record, -5.0, "activation"),
+        (formant0, f32::NAN, "formant"),
+        (formant0, f32::INFINITY, "formant"),
+        (formant0, 3e38, "formant"),
+    ] {
+        let e = read(&patched(offset, value)).unwrap_err();
+        let text = e.to_string();
+        assert!(matches!(e, CodebookError::Format(_)), "{value}: {text}");
+        assert!(
+            text.contains(expect) && text.contains(&format!("entry {valid}")),
+            "{value}: {text}"
+        );
+    }
+    // The unpatched bytes, re-summed, still read.
+    read(&patched(record, cb.entry(valid).map[0])).unwrap();
+}

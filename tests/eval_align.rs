@@ -284,3 +284,45 @@ fn leave_one_task_out_never_fits_on_the_scored_task() {
     assert!(cv[0].scores.tongue_mean_rmse_mm.unwrap() > 1e-3);
     assert!(leave_one_task_out(&data[..1], &ScoreSettings::default()).is_err());
 }
+
+/// Review findings (session 14): a PAL.DAT listed back to front was accepted turned by 180
+/// degrees (7 mm residual, no warning), and a bad PHA.DAT was reported as a bad PAL.DAT.
+#[test]
+fn either_point_order_aligns_and_the_suspect_file_is_named() {
+    let truth = Similarity {
+        scale: 1.05,
+        rotation_rad: 4f64.to_radians(),
+        translation: [0.15, -0.1],
+    };
+    let model = outline(40, |u| u);
+    let recorded = truth.apply_all(&outline(23, |u| u));
+    let forward = align_palate(&model, &recorded, None, &AlignSettings::default()).unwrap();
+    let reversed: Vec<Point> = recorded.iter().rev().cloned().collect();
+    let backward = align_palate(&model, &reversed, None, &AlignSettings::default()).unwrap();
+    for a in [&forward, &backward] {
+        assert!((a.transform.rotation_deg() - 4.0).abs() < 0.5, "{a:?}");
+        assert!(a.rms_residual_mm < 0.2, "{a:?}");
+    }
+    // A palate turned by 60 degrees is in another frame than XRMB's.
+    let turned = Similarity {
+        rotation_rad: 60f64.to_radians(),
+        ..truth
+    }
+    .apply_all(&outline(23, |u| u));
+    let e = align_palate(&model, &turned, None, &AlignSettings::default()).unwrap_err();
+    assert!(e.to_string().contains("turned by 60"), "{e}");
+    // Two identical pharynx points far away pull the fit off: PHA.DAT is named.
+    let wall: Vec<Point> = vec![[-7.5, 0.5], [-7.7, -2.0], [-7.6, -4.5]];
+    let pha = [[0.0, 0.0], [0.0, 0.0]];
+    let settings = AlignSettings {
+        pharynx_weight: 50.0,
+        ..AlignSettings::default()
+    };
+    let text = align_palate(&model, &recorded, Some((&wall, &pha)), &settings)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        text.contains("times the size") && text.contains("suspect PHA.DAT"),
+        "{text}"
+    );
+}

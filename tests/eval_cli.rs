@@ -577,7 +577,7 @@ fn bad_input_exits_2_without_output() {
     assert_fails_cleanly(
         &["eval", "--dir", s(&lonely_dir), "--out-csv", s(&csv)],
         &outs,
-        "no matching wav for",
+        "no matching wav (",
     );
     let empty_dir = w.join("empty");
     std::fs::create_dir_all(&empty_dir).unwrap();
@@ -668,9 +668,11 @@ fn different_durations_warn_and_score_the_overlap() {
     }
 }
 
-/// A folder where one task is silent: the other is scored, the silent one is listed as
-/// skipped with its reason (stderr, summary); a folder of silent tasks only is an error with
-/// one "invalid argument" prefix, not one per task.
+/// A folder where one task is silent, one has no wav and one a broken .txy (review finding
+/// of session 14: those two stopped the whole folder): the good task is scored, the others
+/// are listed as skipped with their reasons (stderr, summary) and the exit code is 1; a
+/// folder of silent tasks only is an error with one "invalid argument" prefix, not one per
+/// task.
 #[test]
 fn a_silent_task_is_skipped_not_fatal() {
     let w = work_dir("silent");
@@ -685,10 +687,28 @@ fn a_silent_task_is_skipped_not_fatal() {
     }
     std::fs::copy(src.join("tp001.txy"), mixed.join("tp001.txy")).unwrap();
     std::fs::copy(src.join("tp001.wav"), mixed.join("tp001.wav")).unwrap();
+    std::fs::copy(src.join("tp001.txy"), mixed.join("tp003.txy")).unwrap();
+    std::fs::write(mixed.join("tp004.txy"), "garbage\n").unwrap();
+    std::fs::copy(src.join("tp001.wav"), mixed.join("tp004.wav")).unwrap();
     let csv = w.join("table.csv");
-    let (stdout, stderr) = run_ok(&["eval", "--dir", s(&mixed), "--out-csv", s(&csv), "--quiet"]);
-    assert!(stderr.contains("tp002 skipped"), "{stderr}");
-    assert!(stdout.contains("1 tasks") && stdout.contains("tp002") && stdout.contains("skipped"));
+    let o = vtinv(&["eval", "--dir", s(&mixed), "--out-csv", s(&csv), "--quiet"]);
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    for (task, why) in [
+        ("tp002", "skipped"),
+        ("tp003", "no matching wav"),
+        ("tp004", "not an integer"),
+    ] {
+        assert!(stderr.contains(&format!("{task} skipped")), "{stderr}");
+        assert!(
+            stdout.lines().any(|l| l.contains(task) && l.contains(why)),
+            "{task}: {stdout}"
+        );
+    }
+    assert!(stdout.contains("1 tasks") && stdout.contains("skipped (not scored): 3"));
     let text = std::fs::read_to_string(&csv).unwrap();
     assert!(
         text.lines().skip(1).all(|l| l.starts_with("tp001,")),

@@ -20,7 +20,7 @@ mod common;
 use vtinv::analysis::{analyse_samples, AnalysisSettings};
 use vtinv::codebook::{read, ModelForward};
 use vtinv::control::TargetSequence;
-use vtinv::inverse::groundtruth::{declining_f0, generate};
+use vtinv::inverse::groundtruth::{declining_f0, generate, ROUND_TRIP_SEQUENCES};
 use vtinv::inverse::{invert, InversionSettings, Problem, Source};
 use vtinv::model::Speaker;
 
@@ -48,44 +48,8 @@ const MAX_DYNAMIC_POINT_ERROR_MM: f64 = 2.8;
 /// Median relative F1 and F2 misfit against the measured tracks at most.
 const MAX_MEDIAN_F12_MISFIT: f64 = 0.03;
 
-/// (label, target sequence, static T1-T4 bound in mm).
-const SEQUENCES: [(&str, &str, f64); 2] = [
-    (
-        "a-i-a, 200 ms transitions",
-        "hold_ms = 250
-[[target]]
-time_ms = 0
-tongue_tip_mm = [-13, -11]
-tongue_dorsum_mm = [-61, -4]
-jaw_mm = [-5, -17]
-[[target]]
-time_ms = 350
-tongue_dorsum_mm = [-46.5, 14]
-jaw_mm = [-3, -4.5]
-[[target]]
-time_ms = 550
-tongue_tip_mm = [-13, -11]
-tongue_dorsum_mm = [-61, -4]
-jaw_mm = [-5, -17]
-",
-        AIA_STATIC_POINT_ERROR_MM,
-    ),
-    (
-        "e-o, rounded",
-        "hold_ms = 300
-[[target]]
-time_ms = 0
-tongue_dorsum_mm = [-47, 9]
-jaw_mm = [-3, -7]
-[[target]]
-time_ms = 400
-tongue_dorsum_mm = [-65, 2]
-jaw_mm = [-4.5, -14]
-lip_rounding = 0.7
-",
-        EO_STATIC_POINT_ERROR_MM,
-    ),
-];
+/// Static T1-T4 bound (mm) of each of [`ROUND_TRIP_SEQUENCES`], in its order.
+const STATIC_BOUNDS_MM: [f64; 2] = [AIA_STATIC_POINT_ERROR_MM, EO_STATIC_POINT_ERROR_MM];
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
@@ -105,7 +69,7 @@ fn inversion_of_model_generated_speech() {
          | tracker error F1-F4 (%) |"
     );
     println!("|---|---|---|---|---|---|---|---|");
-    for (label, text, max_static_mm) in SEQUENCES {
+    for ((label, text), max_static_mm) in ROUND_TRIP_SEQUENCES.into_iter().zip(STATIC_BOUNDS_MM) {
         let seq = TargetSequence::from_toml(text, &speaker).unwrap();
         let gt = generate(&fw, &seq, &declining_f0(120.0), 16000).unwrap();
         let samples: Vec<f64> = gt.samples.iter().map(|&v| v as f64).collect();

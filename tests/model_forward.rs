@@ -447,6 +447,41 @@ fn simulation_is_bitwise_identical_from_run_to_run() {
     assert_eq!(a, go());
 }
 
+/// A cloned simulator continues exactly as the original would, its reused factorisation
+/// included: clones are how one state is tried under several MAPs.
+#[test]
+fn a_cloned_simulator_continues_bitwise_as_the_original() {
+    let m = model();
+    let map = m
+        .map_from_pairs(&[("GGp".into(), 0.8), ("SG".into(), 0.4)])
+        .unwrap();
+    let other = m.map_from_pairs(&[("HG".into(), 0.6)]).unwrap();
+    let bits = |sim: &Simulator| -> Vec<u64> {
+        sim.positions()
+            .iter()
+            .flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+            .collect()
+    };
+    let mut sim = Simulator::new(&m, SimulatorSettings::default()).unwrap();
+    for _ in 0..20 {
+        sim.step(&map).unwrap();
+    }
+    let mut copy = sim.clone();
+    // The copy tries another MAP; the original is not disturbed by it.
+    let mut trial = sim.clone();
+    let mut reused = 0;
+    for _ in 0..10 {
+        trial.step(&other).unwrap();
+        let (a, b) = (sim.step(&map).unwrap(), copy.step(&map).unwrap());
+        assert_eq!(a.factorisations, b.factorisations);
+        reused += usize::from(b.factorisations == 0);
+        assert_eq!(bits(&sim), bits(&copy));
+    }
+    assert!(reused > 0, "the copy never reused the factorisation");
+    assert_ne!(bits(&trial), bits(&sim));
+    assert_eq!(sim.time().to_bits(), copy.time().to_bits());
+}
+
 #[test]
 fn mesh_is_the_papers_and_planes_are_mirror_images() {
     let m = model();

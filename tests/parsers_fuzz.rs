@@ -562,8 +562,10 @@ proptest! {
         check_codebook_bytes(&b, "crc.vtcb").map_err(TestCaseError::fail)?;
     }
 
-    /// NaN, inf and extreme values in entry records (checksums valid): read, described,
-    /// indexed and searched without a panic.
+    /// NaN, inf and extreme values in entry records (checksums valid): refused as values no
+    /// build writes (session 14; before, accepted and only required not to panic), or, where
+    /// they are harmless (the formants of an invalid entry), read, described, indexed and
+    /// searched without a panic. Every reader agrees on which.
     #[test]
     fn codebook_special_values_in_records(
         edits in proptest::collection::vec((any::<usize>(), f32_special()), 1..40),
@@ -581,7 +583,13 @@ proptest! {
         }
         fix_checksums(&mut b);
         let accepted = check_codebook_bytes(&b, "nan.vtcb").map_err(TestCaseError::fail)?;
-        prop_assert!(accepted, "values are not checked by the format, only the structure");
+        if !accepted {
+            let e = vtinv::codebook::Codebook::decode(Path::new("nan.vtcb"), &b).unwrap_err();
+            prop_assert!(
+                e.to_string().contains("not a codebook this vtinv built"),
+                "refused for another reason than its values: {e}"
+            );
+        }
     }
 }
 

@@ -76,6 +76,30 @@ impl CeilingSearch {
         }
     }
 
+    /// This search limited to a recording whose Nyquist frequency is `nyquist_hz`: no ceiling
+    /// above it is tried (nor taken as the reference). An error when even the lowest ceiling
+    /// is above it.
+    pub fn within_nyquist(&self, nyquist_hz: f64) -> Result<CeilingSearch, AnalysisError> {
+        if self.lowest_hz > nyquist_hz {
+            return Err(AnalysisError::InvalidSettings(format!(
+                "the automatic ceiling tries {}-{} Hz, above this recording's Nyquist frequency \
+                 {} Hz (sample rate {} Hz): give the maximum formant instead, at most {} Hz \
+                 (`--max-formant {:.0}`, 0.9 x Nyquist)",
+                crate::error::compact_number(self.lowest_hz),
+                crate::error::compact_number(self.highest_hz),
+                crate::error::compact_number(nyquist_hz),
+                crate::error::compact_number(2.0 * nyquist_hz),
+                crate::error::compact_number(nyquist_hz),
+                0.9 * nyquist_hz
+            )));
+        }
+        Ok(CeilingSearch {
+            highest_hz: self.highest_hz.min(nyquist_hz),
+            reference_hz: self.reference_hz.min(nyquist_hz),
+            ..self.clone()
+        })
+    }
+
     /// The ceilings tried, lowest first.
     pub fn grid(&self) -> Vec<f64> {
         let n = ((self.highest_hz - self.lowest_hz) / self.step_hz + 1e-9).floor() as usize;

@@ -209,7 +209,10 @@ impl AnalysisSettings {
         }
         if !(p.lowpass_hz.is_finite() && p.lowpass_hz > p.f0_max_hz) {
             return bad(format!(
-                "pitch low-pass {} Hz must be above the F0 max",
+                "F0 max {} Hz must be below the pitch analysis's low-pass filter at {} Hz \
+                 (`--f0-max` below {})",
+                compact_number(p.f0_max_hz),
+                compact_number(p.lowpass_hz),
                 compact_number(p.lowpass_hz)
             ));
         }
@@ -322,10 +325,12 @@ impl AnalysisSettings {
         let nyquist = input_rate_hz as f64 / 2.0;
         if self.formant.max_formant_hz > nyquist {
             return Err(AnalysisError::InvalidSettings(format!(
-                "max formant {} Hz is above the recording's Nyquist frequency {nyquist} Hz: \
-                 lower it to at most about {:.0} Hz (0.9 x Nyquist; `--max-formant {:.0}`)",
+                "max formant {} Hz is above the Nyquist frequency {} Hz of this \
+                 {input_rate_hz} Hz recording: at most {}, better 0.9 x Nyquist \
+                 (`--max-formant {:.0}`)",
                 compact_number(self.formant.max_formant_hz),
-                0.9 * nyquist,
+                compact_number(nyquist),
+                compact_number(nyquist),
                 0.9 * nyquist
             )));
         }

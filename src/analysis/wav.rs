@@ -90,6 +90,16 @@ fn open(path: &Path) -> Result<(File, u64), AnalysisError> {
     if meta.is_dir() {
         return Err(AnalysisError::IsDirectory(path.to_path_buf()));
     }
+    if !meta.is_file() {
+        // A pipe, a device or a socket: the reader seeks (the header's chunks, then blocks of
+        // samples), which a stream cannot do, and its size is unknown.
+        return Err(AnalysisError::NotWav {
+            path: path.to_path_buf(),
+            reason: "it is a pipe or a device, not a regular file; WAV input is read from \
+                     files (save the stream to one first, e.g. `cat > in.wav`)"
+                .into(),
+        });
+    }
     let file = File::open(path).map_err(|source| AnalysisError::Open {
         path: path.to_path_buf(),
         source,
@@ -240,7 +250,10 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
                 if channels == 0 || channels > MAX_CHANNELS {
                     return Err(not_wav(
                         path,
-                        format!("fmt chunk declares {channels} channels"),
+                        format!(
+                            "fmt chunk declares {channels} channels (vtinv reads 1 to \
+                             {MAX_CHANNELS})"
+                        ),
                     ));
                 }
                 if !(MIN_SAMPLE_RATE_HZ..=MAX_SAMPLE_RATE_HZ).contains(&rate) {

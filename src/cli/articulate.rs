@@ -44,6 +44,11 @@ struct Run<'a> {
     frames: Vec<Frame>,
 }
 
+/// Longest sequence simulated (s), the limit of `simulate --duration`: a few seconds of
+/// computing, but about 90 MB of JSON at 10 ms frames (15 KB a frame). The sequence format
+/// allows 660 s (targets up to 600 s, a hold up to 60 s), which took 37 s and wrote 955 MB.
+const MAX_DURATION_S: f64 = 60.0;
+
 pub fn run(args: ArticulateArgs) -> Result<(), Error> {
     if !(args.frame_ms.is_finite() && args.frame_ms > 0.0) {
         return Err(Error::InvalidArgument(format!(
@@ -64,6 +69,15 @@ pub fn run(args: ArticulateArgs) -> Result<(), Error> {
     let speaker = super::load_speaker(args.speaker.as_ref())?;
     let text = vtinv::io::read_text(&args.sequence)?;
     let sequence = TargetSequence::from_toml(&text, &speaker)?;
+    if sequence.end_s() > MAX_DURATION_S {
+        return Err(Error::InvalidArgument(format!(
+            "{}: the sequence lasts {} s (its last target plus the hold); `articulate` \
+             simulates at most {MAX_DURATION_S} s, as `simulate` does: split it into shorter \
+             sequences",
+            args.sequence.display(),
+            vtinv::error::compact_number(sequence.end_s())
+        )));
+    }
     let model = Model::new(&speaker)?;
     let workspace = MuscleWorkspace::for_model(&model)?;
     let settings = ControllerSettings::default();

@@ -16,13 +16,15 @@ use rayon::prelude::*;
 use vtinv::analysis::{self, AnalysisSettings, ChannelSelect};
 use vtinv::codebook::{Codebook, ModelForward};
 use vtinv::eval::{
-    evaluate, folder_tasks, format_csv, matching_wav, model_palate, read_pal, read_pha, read_txy,
+    evaluate, folder_listing, format_csv, matching_wav, model_palate, read_pal, read_pha, read_txy,
     Estimate, EvalSettings, Evaluation, PalateInputs, Pellet, Point, TaskFiles, Txy,
 };
 use vtinv::inverse::{self, InversionSettings, Problem};
 use vtinv::model::Speaker;
 use vtinv::svg::{Panel, Svg};
 use vtinv::Error;
+
+use super::invert::Completion;
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
@@ -109,27 +111,31 @@ impl Anatomy {
     }
 }
 
-pub fn run(args: EvalArgs) -> Result<(), Error> {
+/// Runs `eval`; with `--dir`, [`Completion::Partial`] when some tasks were skipped (exit 1).
+pub fn run(args: EvalArgs) -> Result<Completion, Error> {
     let start = Instant::now();
     let pool = super::thread_pool(args.threads)?;
     super::parse_max_formant(&args.max_formant)?;
     analysis_settings(&args).validate()?;
     check_files(&args, &[])?;
-    let work = || -> Result<(super::Outputs, String), Error> {
+    let work = || -> Result<(super::Outputs, String, Completion), Error> {
         match (&args.txy, &args.dir) {
-            (Some(txy), None) => run_one(&args, txy),
+            (Some(txy), None) => {
+                run_one(&args, txy).map(|(outputs, text)| (outputs, text, Completion::All))
+            }
             (None, Some(dir)) => run_dir(&args, dir),
             _ => Err(Error::InvalidArgument(
                 "give --txy FILE (one task) or --dir SPEAKER_DIR (a speaker folder)".into(),
             )),
         }
     };
-    let (outputs, mut text) = super::run_in(&pool, work)?;
+    let (outputs, mut text, completion) = super::run_in(&pool, work)?;
     if !args.quiet {
         outln!(text, "  time taken: {:.2} s", start.elapsed().as_secs_f64());
     }
     super::print_stdout(&text)?;
-    outputs.commit()
+    outputs.commit()?;
+    Ok(completion)
 }
 
 /// [`super::check_files`] for the options of `eval`, and `extra` inputs (a folder's files).
@@ -200,10 +206,15 @@ fn analysis_settings(args: &EvalArgs) -> AnalysisSettings {
     s
 }
 
+/// `--max-formant auto` (the automatic ceiling).
+fn auto_ceiling(args: &EvalArgs) -> bool {
+    matches!(super::parse_max_formant(&args.max_formant), Ok(None))
+}
+
 /// Check a WAV (before any work) and return its duration.
-fn probe(wav: &Path, settings: &AnalysisSettings) -> Result<f64, Error> {
+fn probe(wav: &Path, settings: &AnalysisSettings, auto_ceiling: bool) -> Result<f64, Error> {
     let info = analysis::probe_wav(wav)?;
-    settings.analysis_rate_hz(info.sample_rate_hz)?;
+    super::check_rate(settings, auto_ceiling, info.sample_rate_hz)?;
     settings.check_duration(wav, &info)?;
     Ok(info.duration_s())
 }
@@ -245,6 +256,13 @@ fn run_one(args: &EvalArgs, txy_path: &Path) -> Result<(super::Outputs, String),
     if args.out_csv.is_some() {
         return Err(Error::InvalidArgument("--out-csv goes with --dir".into()));
     }
+    if args.estimate.is_some() && (args.codebook.is_some() || args.allow_jaw_through_teeth) {
+        return Err(Error::InvalidArgument(
+            "--codebook and --allow-jaw-through-teeth set up an inversion; --estimate scores \
+             one already made (give them to `vtinv invert` instead)"
+                .into(),
+        ));
+    }
     // Every input is read and checked before any work or output.
     let measured = read_txy(txy_path)?;
     let anatomy = read_anatomy(args.pal.as_deref(), args.pha.as_deref())?;
@@ -275,7 +293,7 @@ fn run_one(args: &EvalArgs, txy_path: &Path) -> Result<(super::Outputs, String),
                     ))
                 })?,
             };
-            files.audio_duration_s = Some(probe(&wav, &settings)?);
+            files.audio_duration_s = Some(probe(&wav, &settings, auto_ceiling(args))?);
             files.wav = Some(wav.clone());
             shared = load_shared(args, true)?;
             invert_wav(&shared, &wav, &settings)?
@@ -302,13 +320,33 @@ fn run_one(args: &EvalArgs, txy_path: &Path) -> Result<(super::Outputs, String),
 }
 
 /// A speaker folder: the staged outputs and the text for stdout.
-fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(super::Outputs, String), Error> {
+fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(super::Outputs, String, Completion), Error> {
     if args.estimate.is_some() || args.wav.is_some() || args.svg.is_some() {
         return Err(Error::InvalidArgument(
             "--estimate, --wav and --svg go with --txy (one task), not --dir".into(),
         ));
     }
-    let tasks = folder_tasks(dir)?;
+    let listing = folder_listing(dir)?;
+    let tasks = listing.tasks;
+    // A task that cannot be scored (no audio, an unreadable file, silent, nothing voiced) is
+    // skipped with its reason; the folder fails only when no task can be scored.
+    let mut skipped: Vec<(String, String)> = listing
+        .without_wav
+        .iter()
+        .map(|txy| {
+            let name = txy
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            (
+                name,
+                format!(
+                    "no matching wav ({} not found)",
+                    txy.with_extension("wav").display()
+                ),
+            )
+        })
+        .collect();
     let pal = args
         .pal
         .clone()
@@ -327,31 +365,39 @@ fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(super::Outputs, String), Erro
     }
     check_files(args, &folder_files)?;
     let anatomy = read_anatomy(pal.as_deref(), pha.as_deref())?;
+    let settings = analysis_settings(args);
+    // Read and check every task's files first.
+    let mut inputs: Vec<(TaskFiles, Txy)> = Vec::with_capacity(tasks.len());
+    for t in &tasks {
+        let read = read_txy(&t.txy)
+            .map_err(Error::from)
+            .and_then(|measured| Ok((measured, probe(&t.wav, &settings, auto_ceiling(args))?)));
+        match read {
+            Ok((measured, duration)) => {
+                let files = TaskFiles {
+                    task: t.name.clone(),
+                    txy: t.txy.clone(),
+                    wav: Some(t.wav.clone()),
+                    estimate: None,
+                    audio_duration_s: Some(duration),
+                };
+                inputs.push((files, measured));
+            }
+            Err(e) => skipped.push((t.name.clone(), super::error_reason(&e))),
+        }
+    }
+    if inputs.is_empty() {
+        return Err(no_task_scored(dir, &skipped));
+    }
     if anatomy.pal.is_none() {
         eprintln!(
             "warning: {}: no PAL.DAT, scoring in the model frame without speaker alignment",
             dir.display()
         );
     }
-    let settings = analysis_settings(args);
-    // Read and check every task's files first.
-    let mut inputs: Vec<(TaskFiles, Txy)> = Vec::with_capacity(tasks.len());
-    for t in &tasks {
-        let measured = read_txy(&t.txy)?;
-        let files = TaskFiles {
-            task: t.name.clone(),
-            txy: t.txy.clone(),
-            wav: Some(t.wav.clone()),
-            estimate: None,
-            audio_duration_s: Some(probe(&t.wav, &settings)?),
-        };
-        inputs.push((files, measured));
-    }
     let shared = load_shared(args, true)?;
     let done = std::sync::atomic::AtomicUsize::new(0);
     let n = inputs.len();
-    // A task that cannot be scored (silent, nothing voiced) is skipped with its reason; the
-    // folder fails only when no task can be scored.
     let results: Vec<Result<Evaluation, String>> = inputs
         .par_iter()
         .map(|(files, measured)| {
@@ -374,23 +420,18 @@ fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(super::Outputs, String), Erro
         })
         .collect();
     let mut evals: Vec<Evaluation> = Vec::with_capacity(results.len());
-    let mut skipped: Vec<(String, String)> = Vec::new();
     for ((files, _), r) in inputs.iter().zip(results) {
         match r {
             Ok(ev) => evals.push(ev),
             Err(why) => skipped.push((files.task.clone(), why)),
         }
     }
+    skipped.sort();
     for (task, why) in &skipped {
         eprintln!("warning: {task} skipped, not scored: {why}");
     }
     if evals.is_empty() {
-        let list: Vec<String> = skipped.iter().map(|(t, w)| format!("{t}: {w}")).collect();
-        return Err(Error::InvalidArgument(format!(
-            "no task of {} could be scored ({})",
-            dir.display(),
-            list.join("; ")
-        )));
+        return Err(no_task_scored(dir, &skipped));
     }
     // The cross-validated correction (leave one task out) needs a second task to fit on.
     if evals.len() >= 2 {
@@ -427,7 +468,12 @@ fn run_dir(args: &EvalArgs, dir: &Path) -> Result<(super::Outputs, String), Erro
     if let Some(path) = &args.out {
         outputs.stage_json(path, &evals)?;
     }
-    Ok((outputs, summary_text(dir, &evals, &skipped)))
+    let completion = if skipped.is_empty() {
+        Completion::All
+    } else {
+        Completion::Partial
+    };
+    Ok((outputs, summary_text(dir, &evals, &skipped), completion))
 }
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
@@ -492,6 +538,16 @@ fn task_text(ev: &Evaluation) -> String {
 }
 
 /// The table of a folder on stdout.
+/// The error of a folder none of whose tasks could be scored, with every task's reason.
+fn no_task_scored(dir: &Path, skipped: &[(String, String)]) -> Error {
+    let list: Vec<String> = skipped.iter().map(|(t, w)| format!("{t}: {w}")).collect();
+    Error::InvalidArgument(format!(
+        "no task of {} could be scored ({})",
+        dir.display(),
+        list.join("; ")
+    ))
+}
+
 fn summary_text(dir: &Path, evals: &[Evaluation], skipped: &[(String, String)]) -> String {
     let mut text = String::new();
     outln!(text, "{}: {} tasks", dir.display(), evals.len());

@@ -94,7 +94,7 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
             ("--segments", args.segments.as_deref()),
         ],
     )?;
-    let info = super::probe_input(&args.input, &settings, channel)?;
+    let info = super::probe_input(&args.input, &settings, channel, false)?;
     // Only --segments uses labels, so they are always needed here.
     let labels = super::find_labels(
         &candidates,

@@ -170,6 +170,14 @@ impl RunSettings {
 }
 
 pub fn run(args: InvertArgs) -> Result<Completion, Error> {
+    // clap's `requires` on --out-dir is not enforced when the positional input is given.
+    if args.out_dir.is_some() && args.dir.is_none() {
+        return Err(Error::InvalidArgument(
+            "--out-dir goes with --dir FOLDER; for one recording give --out, --txy, --svg or \
+             --wav"
+                .into(),
+        ));
+    }
     match &args.dir {
         Some(_) => super::invert_dir::run(&args),
         None => run_file(args).map(|()| Completion::All),
@@ -221,7 +229,7 @@ fn run_file(args: InvertArgs) -> Result<(), Error> {
     }
     let pool = super::thread_pool(args.threads)?;
     // Input checks first (WAV, codebook, model), before any work or output.
-    let info = super::probe_input(&input, &analysis_settings, channel)?;
+    let info = super::probe_input(&input, &analysis_settings, channel, max_formant.is_none())?;
     let speaker = super::load_speaker(args.speaker.as_ref())?;
     // A label file that was only found beside the WAV is used if it reads as labels of this
     // recording, unless an option needs labels.
@@ -279,10 +287,23 @@ fn run_file(args: InvertArgs) -> Result<(), Error> {
     // Without a voiced frame there are no points and no shapes: the result (with its note)
     // and the picture are written, the point track and the resynthesis are not.
     let nothing_inverted = inv.summary.refined_frames == 0;
-    let mut not_written: Vec<String> = Vec::new();
+    let why_nothing = if inv.summary.voiced_frames == 0 {
+        format!("no frame of {} was voiced", input.display())
+    } else {
+        format!(
+            "none of the {} voiced frames of {} could be inverted",
+            inv.summary.voiced_frames,
+            input.display()
+        )
+    };
+    // (output, why it is not written)
+    let mut not_written: Vec<(String, String)> = Vec::new();
     if let Some(path) = &args.txy {
+        let what = format!("--txy {}", path.display());
         if nothing_inverted {
-            not_written.push(format!("--txy {}", path.display()));
+            not_written.push((what, why_nothing.clone()));
+        } else if let Some(why) = txy_frames_missing(&inv) {
+            not_written.push((what, why));
         } else {
             outputs.stage_bytes(path, points_txy(&inv)?.as_bytes())?;
         }
@@ -300,16 +321,11 @@ fn run_file(args: InvertArgs) -> Result<(), Error> {
     if let Some(path) = &args.wav {
         match resynthesise(path, &inv, info.duration_s())? {
             Some(bytes) => outputs.stage_bytes(path, &bytes)?,
-            None => not_written.push(format!("--wav {}", path.display())),
+            None => not_written.push((format!("--wav {}", path.display()), why_nothing.clone())),
         }
     }
-    if !not_written.is_empty() {
-        eprintln!(
-            "note: {} not written: no frame of {} was voiced, so there are no points or shapes \
-             to write",
-            not_written.join(" and "),
-            input.display()
-        );
+    for (what, why) in &not_written {
+        eprintln!("note: {what} not written: {why}, so there is nothing to write");
     }
     super::print_stdout(&summary(&inv, &input, info.duration_s()))?;
     outputs.commit()
@@ -454,6 +470,23 @@ pub(super) fn summary(inv: &Inversion, input: &Path, duration_s: f64) -> String 
         duration_s / s.elapsed_s.max(1e-9)
     );
     text
+}
+
+/// Why a `.txy` of the result would have no frame (`None`: it has some): its frames are on
+/// the XRMB clock (multiples of 6866 us), and a recording of a few analysis frames can span
+/// none of its ticks.
+fn txy_frames_missing(inv: &Inversion) -> Option<String> {
+    let iv = vtinv::eval::xrmb::FRAME_INTERVAL_US;
+    let (first, last) = (inv.frames.first()?.time_s, inv.frames.last()?.time_s);
+    let ticks =
+        vtinv::eval::fixture::xrmb_clock(first, last, iv, FixtureOptions::default().start_us);
+    ticks.is_none().then(|| {
+        format!(
+            "the recording's frames ({first:.3}-{last:.3} s) span no XRMB frame (one every \
+             {:.3} ms)",
+            iv as f64 * 1e-3
+        )
+    })
 }
 
 /// The points of the result as the text of an XRMB-style .txy file.

@@ -135,7 +135,8 @@ fn invert_one(sh: &Shared<'_>, wav: &Path, candidates: &[PathBuf]) -> Result<Fil
     let (args, rs) = (sh.args, sh.settings);
     let stem = super::stem_name(wav);
     let input = FileError::Input;
-    let info = super::probe_input(wav, &rs.analysis, rs.channel).map_err(input)?;
+    let info = super::probe_input(wav, &rs.analysis, rs.channel, rs.max_formant.is_none())
+        .map_err(input)?;
     let need = if args.tier.is_some() {
         super::LabelNeed::Required
     } else {

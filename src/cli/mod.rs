@@ -151,8 +151,16 @@ impl Outputs {
 }
 
 /// Write text to standard output, reporting a failure (a closed pipe, a full disk) as an
-/// error instead of the panic of `print!`.
+/// error instead of the panic of `print!`. When an output file went to standard output
+/// (`--out -`), the text goes to stderr instead.
 pub fn print_stdout(text: &str) -> Result<(), vtinv::Error> {
+    if vtinv::io::stdout_holds_output() {
+        let mut err = std::io::stderr().lock();
+        return err
+            .write_all(text.as_bytes())
+            .and_then(|()| err.flush())
+            .map_err(|e| IoError::write(Path::new("<stderr>"), e).into());
+    }
     let path = Path::new("<stdout>");
     let mut out = std::io::stdout().lock();
     out.write_all(text.as_bytes())
@@ -199,15 +207,17 @@ pub fn run_in<T: Send>(pool: &Option<rayon::ThreadPool>, work: impl FnOnce() -> 
 }
 
 /// Check a WAV input against the analysis settings and the channel choice before any work or
-/// output: readable, supported rate, long enough for an analysis frame, existing channel.
+/// output: readable, supported rate (for the automatic ceiling: one its search can use, see
+/// [`check_rate`]), long enough for an analysis frame, existing channel.
 pub fn probe_input(
     path: &Path,
     settings: &vtinv::analysis::AnalysisSettings,
     channel: vtinv::analysis::ChannelSelect,
+    auto_ceiling: bool,
 ) -> Result<vtinv::analysis::AudioInfo, vtinv::Error> {
     use vtinv::analysis::{probe_wav, AnalysisError, ChannelSelect};
     let info = probe_wav(path)?;
-    settings.analysis_rate_hz(info.sample_rate_hz)?;
+    check_rate(settings, auto_ceiling, info.sample_rate_hz)?;
     settings.check_duration(path, &info)?;
     if let ChannelSelect::Index(c) = channel {
         if c >= info.channels {
@@ -236,6 +246,22 @@ pub fn parse_max_formant(text: &str) -> Result<Option<f64>, vtinv::Error> {
     }
 }
 
+/// Whether a recording at `rate_hz` can be analysed with `settings`' maximum formant, or with
+/// `--max-formant auto` (`auto_ceiling`) by the automatic search, limited to its Nyquist
+/// frequency.
+pub fn check_rate(
+    settings: &vtinv::analysis::AnalysisSettings,
+    auto_ceiling: bool,
+    rate_hz: u32,
+) -> Result<(), vtinv::Error> {
+    if auto_ceiling {
+        vtinv::analysis::CeilingSearch::default().within_nyquist(rate_hz as f64 / 2.0)?;
+    } else {
+        settings.analysis_rate_hz(rate_hz)?;
+    }
+    Ok(())
+}
+
 /// Analyse a WAV for the inversion: with the given ceiling, or the one chosen for the
 /// recording (`None`). Returns the track and the ceiling used (Hz).
 pub fn analyse_for_inversion(
@@ -252,11 +278,11 @@ pub fn analyse_for_inversion(
             Ok((analysis::analyse_wav(path, channel, &s)?.0, hz))
         }
         None => {
-            let (track, choice) = analysis::analyse_with_chosen_ceiling(
-                settings,
-                &analysis::CeilingSearch::default(),
-                |s| analysis::analyse_wav(path, channel, s).map(|r| r.0),
-            )?;
+            let nyquist = analysis::wav::probe_wav(path)?.sample_rate_hz as f64 / 2.0;
+            let search = analysis::CeilingSearch::default().within_nyquist(nyquist)?;
+            let (track, choice) = analysis::analyse_with_chosen_ceiling(settings, &search, |s| {
+                analysis::analyse_wav(path, channel, s).map(|r| r.0)
+            })?;
             Ok((track, choice.max_formant_hz))
         }
     }

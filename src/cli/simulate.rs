@@ -119,6 +119,13 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
             vtinv::error::compact_number(args.step_ms)
         )));
     }
+    if args.duration < args.step_ms / 1000.0 {
+        return Err(Error::InvalidArgument(format!(
+            "--duration {} s is shorter than one step of --step-ms {} ms",
+            vtinv::error::compact_number(args.duration),
+            vtinv::error::compact_number(args.step_ms)
+        )));
+    }
     let steps = (args.duration / (args.step_ms / 1000.0)).round().max(1.0);
     if steps > MAX_STEPS as f64 {
         return Err(Error::InvalidArgument(format!(

@@ -18,7 +18,8 @@ pub struct TubeArgs {
     /// Ideal lossless tube (hard walls, no viscous/thermal loss, p = 0 at the lips).
     #[arg(long)]
     pub lossless: bool,
-    /// Report formants below this frequency (Hz).
+    /// Report formants below this frequency (Hz): the first five at most, above 100 Hz (the
+    /// lossy model's yielding-wall ripple; 10 Hz with --lossless).
     #[arg(
         long,
         value_name = "HZ",
@@ -27,6 +28,9 @@ pub struct TubeArgs {
     )]
     pub max_freq: f64,
 }
+
+/// Lowest formant reported with `--lossless` (Hz).
+const LOSSLESS_MIN_FREQ_HZ: f64 = 10.0;
 
 /// Spectrum sample spacing (Hz) for `--spectrum`.
 const SPECTRUM_STEP_HZ: f64 = 5.0;
@@ -48,16 +52,32 @@ pub fn run(args: TubeArgs) -> Result<(), vtinv::Error> {
     } else {
         TransferSettings::default()
     };
-    // Keep the grid spacing of the default (62.5 Hz) whatever the range.
-    let grid_points = ((args.max_freq / 62.5).ceil() as usize).clamp(16, 100_000);
+    // Keep the grid spacing of the default (62.5 Hz) whatever the range; finer for the
+    // lossless tube, whose F1 may lie below the second grid point (a 1 m tube's at 87.5 Hz),
+    // where no interior minimum of the grid finds it.
+    let spacing_hz = if args.lossless { 20.0 } else { 62.5 };
+    let grid_points = ((args.max_freq / spacing_hz).ceil() as usize).clamp(16, 100_000);
     let defaults = FormantSettings::default();
     let formant_settings = FormantSettings {
         max_freq_hz: args.max_freq,
         grid_points,
-        min_freq_hz: defaults.min_freq_hz.min(0.5 * args.max_freq),
+        // Hard walls have no wall resonance to skip: a long tube's F1 may be below 100 Hz.
+        min_freq_hz: if args.lossless {
+            LOSSLESS_MIN_FREQ_HZ
+        } else {
+            defaults.min_freq_hz
+        }
+        .min(0.5 * args.max_freq),
         ..defaults
     };
     let f = acoustics::formants(&af, &settings, &formant_settings)?;
+    // Say so when the list may be cut (five found, room above the fifth), so that a caller
+    // does not take the five for all resonances below --max-freq.
+    let capped = f.len() == formant_settings.max_formants && {
+        let fr = f.frequencies();
+        let (last, before) = (fr[fr.len() - 1], fr[fr.len() - 2]);
+        last + (last - before) < args.max_freq
+    };
 
     let mut outputs = super::Outputs::default();
     if let Some(path) = &args.spectrum {
@@ -103,6 +123,14 @@ pub fn run(args: TubeArgs) -> Result<(), vtinv::Error> {
             outln!(text, "formant  frequency_hz  bandwidth_hz");
             for (i, (fr, bw)) in f.frequencies().iter().zip(f.bandwidths()).enumerate() {
                 outln!(text, "F{:<7} {:>12.1}  {:>12.1}", i + 1, fr, bw);
+            }
+            if capped {
+                outln!(
+                    text,
+                    "(the first {} formants; there may be more below {} Hz)",
+                    formant_settings.max_formants,
+                    args.max_freq
+                );
             }
         }
     }

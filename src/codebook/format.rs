@@ -327,16 +327,30 @@ pub fn verify_file(path: &Path) -> Result<(CodebookHeader, usize, u64), Codebook
     check_size(path, &h, header_len, file_len)?;
     let mut hasher = crc32fast::Hasher::new();
     hasher.update(&hbytes);
-    let mut remaining = file_len - header_len as u64 - 4;
-    let mut buf = vec![0u8; 1 << 20];
-    while remaining > 0 {
-        let n = remaining.min(buf.len() as u64) as usize;
-        f.read_exact(&mut buf[..n]).map_err(io_err)?;
-        hasher.update(&buf[..n]);
-        remaining -= n as u64;
+    // Record by record: the checksum first, then (once it holds) the values, as `decode`.
+    let words = h.layout.record_words();
+    let count = h.n_entries();
+    let mut reader = std::io::BufReader::with_capacity(1 << 20, f);
+    let mut record = vec![0u8; 4 * words];
+    let mut values = vec![0.0f32; words - 1];
+    let mut suspect: Option<CodebookError> = None;
+    for k in 0..count {
+        reader.read_exact(&mut record).map_err(io_err)?;
+        hasher.update(&record);
+        if suspect.is_some() {
+            continue;
+        }
+        for (v, b) in values.iter_mut().zip(record.chunks_exact(4)) {
+            *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        }
+        let b = &record[4 * (words - 1)..];
+        let flags = Flags(u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        if let Err(e) = check_record(path, &h.layout, h.entry_start + k, &values, flags) {
+            suspect = Some(e);
+        }
     }
     let mut crc = [0u8; 4];
-    f.read_exact(&mut crc).map_err(io_err)?;
+    reader.read_exact(&mut crc).map_err(io_err)?;
     let stored = u32::from_le_bytes(crc);
     let computed = hasher.finalize();
     if stored != computed {
@@ -346,6 +360,9 @@ pub fn verify_file(path: &Path) -> Result<(CodebookHeader, usize, u64), Codebook
             stored,
             computed,
         });
+    }
+    if let Some(e) = suspect {
+        return Err(e);
     }
     Ok((h, header_len, file_len))
 }
@@ -428,6 +445,63 @@ impl EntryView<'_> {
     }
 }
 
+/// One record's values that no build writes, though the checksum holds (a file written by
+/// other software, or edited and re-summed): activations outside [0, 1] or not finite in any
+/// entry; in a valid entry, formants, bandwidths, length, areas or points that are not finite,
+/// or formants and the length outside what a vocal tract has. `values` are the record's
+/// words before its flags.
+fn check_record(
+    path: &Path,
+    layout: &EntryLayout,
+    index: u64,
+    values: &[f32],
+    flags: Flags,
+) -> Result<(), CodebookError> {
+    let bad = |what: String| {
+        Err(CodebookError::Format(format!(
+            "{}: entry {index}: {what}: not a codebook this vtinv built",
+            path.display()
+        )))
+    };
+    let (map, rest) = values.split_at(layout.muscle_names.len());
+    let (areas, rest) = rest.split_at(layout.n_sections);
+    let length_cm = rest[0];
+    let (formants, rest) = rest[1..].split_at(N_FORMANTS);
+    let (bandwidths, points_mm) = rest.split_at(N_FORMANTS);
+    if let Some((k, a)) = map
+        .iter()
+        .enumerate()
+        .find(|(_, a)| !(0.0..=1.0).contains(*a))
+    {
+        return bad(format!("activation of {} is {a}", layout.muscle_names[k]));
+    }
+    if !flags.is_valid() {
+        return Ok(());
+    }
+    if let Some(f) = formants
+        .iter()
+        .find(|f| !(f.is_finite() && **f > 0.0 && **f < MAX_FORMANT_HZ))
+    {
+        return bad(format!("formant {f} Hz in a valid entry"));
+    }
+    if !(length_cm.is_finite() && length_cm > 0.0 && length_cm < MAX_LENGTH_CM) {
+        return bad(format!("tract length {length_cm} cm in a valid entry"));
+    }
+    let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+    if !(finite(bandwidths) && finite(areas) && finite(points_mm)) {
+        return bad("non-finite bandwidth, area or point in a valid entry".into());
+    }
+    if areas.iter().any(|a| *a < 0.0) {
+        return bad("negative area in a valid entry".into());
+    }
+    Ok(())
+}
+
+/// Largest formant (Hz) and tract length (cm) a valid entry may hold: far above any vocal
+/// tract's (F4 below 5 kHz, 20 cm), a sanity bound on files this vtinv did not write.
+const MAX_FORMANT_HZ: f32 = 20_000.0;
+const MAX_LENGTH_CM: f32 = 100.0;
+
 impl Codebook {
     /// Decode a whole file held in memory.
     pub fn decode(path: &Path, bytes: &[u8]) -> Result<Self, CodebookError> {
@@ -461,12 +535,29 @@ impl Codebook {
                 flags.push(u32::from_le_bytes(b));
             }
         }
-        Ok(Codebook {
+        let cb = Codebook {
             header,
             path: Some(path.to_path_buf()),
             values,
             flags,
-        })
+        };
+        cb.check_values(path)?;
+        Ok(cb)
+    }
+
+    /// Values a build cannot have written, though the checksum holds: see [`check_record`].
+    fn check_values(&self, path: &Path) -> Result<(), CodebookError> {
+        let stride = self.header.layout.record_words() - 1;
+        for (i, values) in self.values.chunks_exact(stride).enumerate() {
+            check_record(
+                path,
+                &self.header.layout,
+                self.header.entry_start + i as u64,
+                values,
+                Flags(self.flags[i]),
+            )?;
+        }
+        Ok(())
     }
 
     /// Entries held.

@@ -286,6 +286,9 @@ pub const MIN_OUTLINE_LENGTH_CM: f64 = 1.0;
 /// tens of percent, not by factors; a scale outside this is almost always a unit error
 /// (a PAL.DAT in other units than the XRMB micrometres) or a file of another kind.
 pub const SCALE_RANGE: [f64; 2] = [0.5, 2.0];
+/// Largest fitted rotation accepted (degrees): speakers' heads sit within a few degrees of
+/// the occlusal-plane frame; a palate turned further is another kind of file or a mirror.
+pub const MAX_ROTATION_DEG: f64 = 30.0;
 
 /// Fit the similarity from the model palate (polyline, cm, model frame) to the recorded palate
 /// outline (`PAL.DAT`, cm), optionally with the model's posterior pharyngeal wall (polyline)
@@ -307,8 +310,15 @@ pub fn align_palate(
     }
     let n = settings.resample_points.max(3);
     let ms = resample_polyline(model_palate, n);
-    let rs = resample_polyline(recorded_palate, n);
+    // The XRMB format does not fix the order of PAL.DAT's points: pair the outlines front with
+    // front (both frames have x anterior), whichever way the file lists them.
+    let run = |p: &[Point]| p[p.len() - 1][0] - p[0][0];
+    let mut rs = resample_polyline(recorded_palate, n);
+    if run(model_palate) * run(recorded_palate) < 0.0 {
+        rs.reverse();
+    }
     let mut t = fit_similarity(&ms, &rs, None)?;
+    let palate_only = t;
     let mut iterations = 0;
     let mut converged = settings.max_iterations == 0;
     for _ in 0..settings.max_iterations {
@@ -358,11 +368,34 @@ pub fn align_palate(
         .collect();
     let rms = (res.iter().map(|d| d * d).sum::<f64>() / res.len() as f64).sqrt();
     let max = res.iter().cloned().fold(0.0, f64::max);
-    if !(t.scale >= SCALE_RANGE[0] && t.scale <= SCALE_RANGE[1]) {
+    // A fit is refused for a scale no adult palate has or a rotation no head has. When the
+    // palate alone fitted and the pharynx points pulled the fit off, they are the suspects.
+    let turned_deg =
+        |t: &Similarity| (t.rotation_rad.to_degrees() + 180.0).rem_euclid(360.0) - 180.0;
+    let plausible = |t: &Similarity| {
+        (SCALE_RANGE[0]..=SCALE_RANGE[1]).contains(&t.scale)
+            && turned_deg(t).abs() <= MAX_ROTATION_DEG
+    };
+    if !plausible(&t) {
+        let suspect = if pharynx.is_some() && plausible(&palate_only) {
+            format!(
+                "suspect PHA.DAT (the palate alone fits at scale {:.3}, turned {:.1} degrees): \
+                 check that it holds the posterior pharyngeal wall in XRMB micrometres",
+                palate_only.scale,
+                turned_deg(&palate_only)
+            )
+        } else {
+            "suspect PAL.DAT: check that it is a palate outline in XRMB micrometres, in the \
+             XRMB frame (x anterior, y up), not mirrored"
+                .to_string()
+        };
         return Err(EvalError::Alignment(format!(
-            "the recorded palate comes out {:.3} times the size of the model's (accepted: {}-{}); \
-             check that PAL.DAT is in XRMB micrometres and really is a palate outline",
-            t.scale, SCALE_RANGE[0], SCALE_RANGE[1]
+            "the recorded palate comes out {:.3} times the size of the model's (accepted: \
+             {}-{}) and turned by {:.1} degrees (accepted: within {MAX_ROTATION_DEG}); {suspect}",
+            t.scale,
+            SCALE_RANGE[0],
+            SCALE_RANGE[1],
+            turned_deg(&t)
         )));
     }
     Ok(Alignment {

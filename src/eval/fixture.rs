@@ -58,6 +58,21 @@ pub struct FixturePaths {
     pub pha: Option<PathBuf>,
 }
 
+/// The ticks of the XRMB frame clock (every `interval_us`, from `start_us` or else from the
+/// first multiple of the interval at or after `t0_s`) up to `t1_s`: (first tick in us, count);
+/// `None` when the span holds no tick.
+pub fn xrmb_clock(
+    t0_s: f64,
+    t1_s: f64,
+    interval_us: i64,
+    start_us: Option<i64>,
+) -> Option<(i64, usize)> {
+    let start =
+        start_us.unwrap_or_else(|| ((t0_s * 1e6 / interval_us as f64).ceil() as i64) * interval_us);
+    let end_us = (t1_s * 1e6).floor() as i64;
+    (end_us >= start).then(|| (start, ((end_us - start) / interval_us + 1) as usize))
+}
+
 /// Sample trajectories at XRMB frame times, with missing data as configured.
 pub fn synth_txy(tracks: &[PelletTrack], opts: &FixtureOptions) -> Result<Txy, EvalError> {
     let bad = |m: String| Err(EvalError::Xrmb(m));
@@ -84,14 +99,9 @@ pub fn synth_txy(tracks: &[PelletTrack], opts: &FixtureOptions) -> Result<Txy, E
     let t0 = spans.iter().map(|s| s.0).fold(f64::INFINITY, f64::min);
     let t1 = spans.iter().map(|s| s.1).fold(f64::NEG_INFINITY, f64::max);
     let iv = opts.frame_interval_us;
-    let start = opts
-        .start_us
-        .unwrap_or_else(|| ((t0 * 1e6 / iv as f64).ceil() as i64) * iv);
-    let end_us = (t1 * 1e6).floor() as i64;
-    if end_us < start {
+    let Some((start, n)) = xrmb_clock(t0, t1, iv, opts.start_us) else {
         return bad("trajectories end before the first frame".into());
-    }
-    let n = ((end_us - start) / iv + 1) as usize;
+    };
     let times_us: Vec<i64> = (0..n as i64).map(|k| start + k * iv).collect();
     let times_s: Vec<f64> = times_us.iter().map(|&t| t as f64 * 1e-6).collect();
     let mut frames = vec![[None; 8]; n];

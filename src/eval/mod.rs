@@ -34,8 +34,9 @@ pub use align::{
 pub use calibrate::{leave_one_task_out, CrossValidatedScore, FolderTaskData};
 pub use fixture::{synth_txy, write_fixture, FixtureOptions, FixturePaths};
 pub use run::{
-    evaluate, folder_tasks, format_csv, matching_wav, model_palate, split_midsagittal_wall,
-    AlignmentReport, Estimate, EvalSettings, Evaluation, FolderTask, PalateInputs, TaskFiles,
+    evaluate, folder_listing, folder_tasks, format_csv, matching_wav, model_palate,
+    split_midsagittal_wall, AlignmentReport, Estimate, EvalSettings, Evaluation, FolderListing,
+    FolderTask, PalateInputs, TaskFiles,
 };
 pub use score::{
     outline_distances, paired_frames, point_to_polyline_distance, resample_track, score, DimScore,

@@ -460,8 +460,33 @@ pub struct FolderTask {
 
 /// The tasks of a speaker folder: every `*.txy` (sorted by name) with the `.wav` of the same
 /// name (`.wav` or `.WAV`). A `.txy` without its `.wav` is an error naming every such file;
-/// so is a folder without `.txy` files.
+/// so is a folder without `.txy` files. ([`folder_listing`] returns those files instead.)
 pub fn folder_tasks(dir: &Path) -> Result<Vec<FolderTask>, EvalError> {
+    let listing = folder_listing(dir)?;
+    if !listing.without_wav.is_empty() {
+        let names: Vec<String> = listing
+            .without_wav
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect();
+        return Err(EvalError::Score(format!(
+            "no matching wav for {} (expected the same name with .wav)",
+            names.join(", ")
+        )));
+    }
+    Ok(listing.tasks)
+}
+
+/// What a speaker folder holds: its tasks, and the `.txy` files without a `.wav`.
+#[derive(Debug, Clone)]
+pub struct FolderListing {
+    pub tasks: Vec<FolderTask>,
+    pub without_wav: Vec<PathBuf>,
+}
+
+/// Every `*.txy` of a speaker folder (sorted by name), with the `.wav` of the same name where
+/// there is one. A folder without `.txy` files is an error.
+pub fn folder_listing(dir: &Path) -> Result<FolderListing, EvalError> {
     let io = |e: std::io::Error| EvalError::Io(crate::io::IoError::read(dir, e));
     let mut txys: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(io)?
@@ -476,7 +501,7 @@ pub fn folder_tasks(dir: &Path) -> Result<Vec<FolderTask>, EvalError> {
         )));
     }
     let mut tasks = Vec::new();
-    let mut orphans = Vec::new();
+    let mut without_wav = Vec::new();
     for txy in txys {
         let name = txy
             .file_stem()
@@ -484,16 +509,10 @@ pub fn folder_tasks(dir: &Path) -> Result<Vec<FolderTask>, EvalError> {
             .unwrap_or_default();
         match matching_wav(&txy) {
             Some(wav) => tasks.push(FolderTask { name, txy, wav }),
-            None => orphans.push(txy.display().to_string()),
+            None => without_wav.push(txy),
         }
     }
-    if !orphans.is_empty() {
-        return Err(EvalError::Score(format!(
-            "no matching wav for {} (expected the same name with .wav)",
-            orphans.join(", ")
-        )));
-    }
-    Ok(tasks)
+    Ok(FolderListing { tasks, without_wav })
 }
 
 /// The `.wav` (or `.WAV`) next to a `.txy`, if it exists.

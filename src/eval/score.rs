@@ -277,6 +277,14 @@ pub fn score(
             mean_distance_mm: dist.iter().sum::<f64>() / n as f64,
         });
     }
+    if pellets.is_empty() && !estimates.is_empty() && measured.len() < settings.min_frames {
+        return Err(EvalError::Score(format!(
+            "no frame could be scored: the measured data has {} frame(s), and a pellet is \
+             scored over at least {}",
+            measured.len(),
+            settings.min_frames
+        )));
+    }
     if pellets.is_empty() && !estimates.is_empty() {
         return Err(EvalError::Score(
             "no frame could be scored: the estimates do not overlap the measured data in time \

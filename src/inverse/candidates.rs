@@ -27,8 +27,29 @@ pub enum Reading {
     LostF2,
 }
 
+/// A lost F2 is the tract's F2 merged with its F1 into one peak of the measured spectrum, so
+/// the reading is admissible only for entries whose F2 lies at most this far above their F1.
+/// Without a limit, on arctic_a0007 16 of the 34 /iy/ frames were read as a lost F2 of
+/// 1530-1650 Hz, well clear of F1 (260-290 Hz) and of the measured F2 (2000-2300 Hz), and
+/// inverted as rounded vowels (OO at 1): the front vowel's F2 is beyond the model's reach, and
+/// the misreading fitted better. A limit of 900 Hz still let a rounded entry 898 Hz above F1
+/// take ten of them; 600 Hz keeps the reading for the mid and open back rounded vowels (/o/,
+/// /ɔ/: F2 - F1 of 300-450 Hz), not for the model's /u/ (about 730 Hz: F2 1030 Hz at F1
+/// 300 Hz, codebooks/README.md). Chosen on arctic_a0007 (session 14); the round trip and the
+/// evaluation did not move (README, Inversion → Results).
+pub const LOST_F2_MAX_SEPARATION_HZ: f64 = 600.0;
+
 impl Reading {
     pub const ALL: [Reading; 2] = [Reading::AsMeasured, Reading::LostF2];
+
+    /// Whether this reading can explain a frame by model formants `model_hz` (Hz): a lost F2
+    /// only by an F2 within [`LOST_F2_MAX_SEPARATION_HZ`] above F1.
+    pub fn admits(self, model_hz: &[f64; N_FORMANTS]) -> bool {
+        match self {
+            Reading::AsMeasured => true,
+            Reading::LostF2 => model_hz[1] - model_hz[0] <= LOST_F2_MAX_SEPARATION_HZ,
+        }
+    }
 
     /// The measured formants under this reading (`None`: not measured).
     pub fn apply(self, m: &[Option<f64>; N_FORMANTS]) -> [Option<f64>; N_FORMANTS] {
@@ -93,7 +114,10 @@ pub fn frame_candidates(
                 // Queries under the lost-F2 reading, the unknown F2 on a small grid.
                 let k = settings.candidates.div_ceil(4);
                 let mut queries = Vec::new();
-                let (lo, hi) = (1.5 * m(0), 0.9 * m(1));
+                let (lo, hi) = (
+                    1.5 * m(0),
+                    (0.9 * m(1)).min(m(0) + LOST_F2_MAX_SEPARATION_HZ),
+                );
                 if hi > lo {
                     for i in 0..4 {
                         queries.push([m(0), lo + (hi - lo) * i as f64 / 3.0, m(1)]);
@@ -178,6 +202,9 @@ fn entry_cost(
     let mut model = [0.0; N_FORMANTS];
     for (m, v) in model.iter_mut().zip(entry.formants) {
         *m = *v as f64;
+    }
+    if !reading.admits(&model) {
+        return f64::INFINITY;
     }
     let penalty = if reading == Reading::AsMeasured {
         0.0

@@ -14,6 +14,45 @@ use crate::control::{
 
 use super::InverseError;
 
+/// The held-out sequences of the round trip (`tests/inverse_roundtrip.rs`, README "Results"):
+/// (label, target sequence TOML). Their targets are shifted from the speaker's phone table and
+/// their rates are unlike the examples; no inversion setting was tuned on them.
+pub const ROUND_TRIP_SEQUENCES: [(&str, &str); 2] = [
+    (
+        "a-i-a, 200 ms transitions",
+        "hold_ms = 250
+[[target]]
+time_ms = 0
+tongue_tip_mm = [-13, -11]
+tongue_dorsum_mm = [-61, -4]
+jaw_mm = [-5, -17]
+[[target]]
+time_ms = 350
+tongue_dorsum_mm = [-46.5, 14]
+jaw_mm = [-3, -4.5]
+[[target]]
+time_ms = 550
+tongue_tip_mm = [-13, -11]
+tongue_dorsum_mm = [-61, -4]
+jaw_mm = [-5, -17]
+",
+    ),
+    (
+        "e-o, rounded",
+        "hold_ms = 300
+[[target]]
+time_ms = 0
+tongue_dorsum_mm = [-47, 9]
+jaw_mm = [-3, -7]
+[[target]]
+time_ms = 400
+tongue_dorsum_mm = [-65, 2]
+jaw_mm = [-4.5, -14]
+lip_rounding = 0.7
+",
+    ),
+];
+
 /// A synthetic utterance with its articulatory truth.
 #[derive(Debug, Clone)]
 pub struct GroundTruth {

@@ -397,6 +397,14 @@ impl SpdSolver {
         }
     }
 
+    /// A copy that keeps the current factorisation (a plain clone starts unfactorised).
+    pub fn clone_factorized(&self) -> SpdSolver {
+        let mut copy = self.clone();
+        copy.l_values.copy_from_slice(&self.l_values);
+        copy.factorized = self.factorized;
+        copy
+    }
+
     /// Numeric factorisation of the matrix with the given values (lower triangle is read).
     pub fn factorize(&mut self, a: &MatrixValues) -> Result<(), NotPositiveDefinite> {
         let shared = &*self.shared;

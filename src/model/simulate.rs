@@ -161,6 +161,41 @@ pub struct Simulator {
     reduced_mass: Vec<f64>,
 }
 
+/// A copy of the whole state, the current factorisation included: the copy continues
+/// exactly as the original would (bitwise), e.g. to try several MAPs from one state.
+impl Clone for Simulator {
+    fn clone(&self) -> Self {
+        Simulator {
+            model: self.model.clone(),
+            settings: self.settings,
+            time: self.time,
+            q: self.q.clone(),
+            maxwell: self.maxwell.clone(),
+            fibre_length: self.fibre_length.clone(),
+            x: self.x.clone(),
+            xh: self.xh.clone(),
+            vel: self.vel.clone(),
+            force: self.force.clone(),
+            residual_full: self.residual_full.clone(),
+            rhs: self.rhs.clone(),
+            q_new: self.q_new.clone(),
+            q_before: self.q_before.clone(),
+            maxwell_new: self.maxwell_new.clone(),
+            length_new: self.length_new.clone(),
+            matrix: self.matrix.clone(),
+            solver: self.solver.clone_factorized(),
+            factor_valid: self.factor_valid,
+            steps_since_factor: self.steps_since_factor,
+            rigid: self.rigid.clone(),
+            condyle: self.condyle.clone(),
+            q_factor: self.q_factor.clone(),
+            newton_rate: self.newton_rate,
+            dof_block: self.dof_block.clone(),
+            reduced_mass: self.reduced_mass.clone(),
+        }
+    }
+}
+
 impl Simulator {
     /// Start at the rest shape, at rest.
     pub fn new(model: &Model, settings: SimulatorSettings) -> Result<Simulator, ModelError> {
