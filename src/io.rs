@@ -210,6 +210,7 @@ where
     // A chain of symlinks is followed to its end: the file it points to is replaced, not a link.
     let resolved = resolve_symlinks(path).map_err(|e| IoError::write(path, e))?;
     let path = if in_place { path } else { resolved.as_path() };
+    check_file_name_length(path).map_err(E::from)?;
     if let Ok(m) = fs::metadata(path) {
         if m.is_dir() {
             return Err(E::from(IoError::write(
@@ -263,13 +264,36 @@ where
     })
 }
 
+/// Longest file name (bytes) an output may have: the limit of Linux file systems (NAME_MAX).
+pub const MAX_FILE_NAME_BYTES: usize = 255;
+
+/// A file name the file system would refuse only at the final rename (after other outputs
+/// of the command are in place) is refused before anything is written.
+pub fn check_file_name_length(path: &Path) -> Result<(), IoError> {
+    match path.file_name() {
+        Some(name) if name.len() > MAX_FILE_NAME_BYTES => Err(IoError::write(
+            path,
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!(
+                    "file name of {} bytes (at most {MAX_FILE_NAME_BYTES})",
+                    name.len()
+                ),
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
+
 /// Check, before any work, that `path` can be an output file: not a directory, in an existing
-/// directory. Nothing is created. (Permissions and free space are found when writing.)
+/// directory, with a file name the file system accepts. Nothing is created. (Permissions and
+/// free space are found when writing.)
 pub fn check_output_path(path: &Path) -> Result<(), IoError> {
     let err = |kind, msg: &str| Err(IoError::write(path, std::io::Error::new(kind, msg)));
     if path.as_os_str().is_empty() {
         return err(std::io::ErrorKind::InvalidInput, "empty path");
     }
+    check_file_name_length(path)?;
     if path.is_dir() {
         return err(std::io::ErrorKind::InvalidInput, "is a directory");
     }

@@ -674,6 +674,9 @@ fn options_that_would_be_ignored_are_refused() {
     for extra in [
         &["--codebook", "codebooks/default.vtcb"][..],
         &["--allow-jaw-through-teeth"][..],
+        &["--max-formant", "5500"][..],
+        &["--closed-phase", "0"][..],
+        &["--threads", "1"][..],
     ] {
         let mut args = vec!["eval", "--txy", s(&txy), "--estimate", s(&est)];
         args.extend_from_slice(extra);
@@ -724,6 +727,13 @@ fn pipes_and_endless_inputs_get_clear_messages() {
         &["codebook", "info", "/dev/zero"][..],
         &["articulate", "/dev/zero"][..],
         &["tube", "/dev/zero"][..],
+        &[
+            "codebook",
+            "info",
+            "codebooks/default.vtcb",
+            "--targets",
+            "/dev/zero",
+        ][..],
     ] {
         assert_clean_error(&vtinv(args), "longer than 256 MiB");
     }
@@ -800,5 +810,82 @@ fn control_bytes_of_an_input_are_escaped_in_errors() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(String::from_utf8_lossy(&o.stderr).contains("\\u{1}"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Review findings (session 16): a file name the file system refuses (over 255 bytes) failed
+/// only at the final rename, after the command's other outputs were in place (`formants
+/// --out o.csv --svg LONG`), and `invert --dir` stopped half way at a stem too long for its
+/// `.json`; a `codebook build --out` name of 248-255 bytes was legal but its journal
+/// `OUT.partial` was not.
+#[test]
+fn file_names_too_long_are_refused_before_anything_is_written() {
+    let dir = temp_dir("long-names");
+    let wav = vowel_wav(&dir);
+    let csv = dir.join("o.csv");
+    let long = dir.join(format!("{}.svg", "n".repeat(252)));
+    let o = vtinv(&["formants", s(&wav), "--out", s(&csv), "--svg", s(&long)]);
+    assert_clean_error(&o, "file name of 256 bytes (at most 255)");
+    assert!(!csv.exists());
+    let folder = dir.join("folder");
+    std::fs::create_dir_all(&folder).unwrap();
+    std::fs::copy(&wav, folder.join("ok.wav")).unwrap();
+    std::fs::copy(&wav, folder.join(format!("{}.wav", "w".repeat(251)))).unwrap();
+    let out_dir = dir.join("out");
+    let o = vtinv(&[
+        "invert",
+        "--dir",
+        s(&folder),
+        "--out-dir",
+        s(&out_dir),
+        "--quiet",
+    ]);
+    assert_clean_error(&o, "at most 255");
+    assert!(!out_dir.exists(), "nothing may be written");
+    // The longest legal codebook name builds, and its journal is found again by --resume.
+    let cb = dir.join(format!("{}.vtcb", "z".repeat(250)));
+    let build = |extra: &[&str]| {
+        let mut args = vec!["codebook", "build", "--entries", "8", "--out", s(&cb)];
+        args.extend_from_slice(extra);
+        vtinv(&args)
+    };
+    let o = build(&[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let first = std::fs::read(&cb).unwrap();
+    std::fs::remove_file(&cb).unwrap();
+    let o = build(&["--resume"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read(&cb).unwrap(), first);
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("partial"))
+        .collect();
+    assert!(left.is_empty(), "journal left behind: {left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Review findings (session 16): a malformed first row of a `tube` CSV (`1.0,2.O`) was taken
+/// for a header and dropped; `codebook info` read its default vowel table from the current
+/// folder, so a broken `tests/data/male_vowel_formants.csv` there failed it.
+#[test]
+fn a_broken_first_row_is_not_a_header_and_the_vowel_table_is_built_in() {
+    let dir = temp_dir("first-row");
+    let csv = dir.join("t.csv");
+    std::fs::write(&csv, "1.0,2.O\n1.0,2.0\n1.0,2.0\n").unwrap();
+    assert_clean_error(&vtinv(&["tube", s(&csv)]), "line 1: expected");
+    std::fs::write(&csv, "length_cm,area_cm2\n17,2\n").unwrap();
+    assert!(vtinv(&["tube", s(&csv)]).status.success());
+    std::fs::create_dir_all(dir.join("tests/data")).unwrap();
+    std::fs::write(dir.join("tests/data/male_vowel_formants.csv"), "garbage\n").unwrap();
+    let cb = Path::new(env!("CARGO_MANIFEST_DIR")).join("codebooks/default.vtcb");
+    let o = Command::new(env!("CARGO_BIN_EXE_vtinv"))
+        .args(["codebook", "info", s(&cb)])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("peterson_barney_1952/u"));
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -233,3 +233,27 @@ fn impossible_values_under_a_valid_checksum_are_refused() {
     // The unpatched bytes, re-summed, still read.
     read(&patched(record, cb.entry(valid).map[0])).unwrap();
 }
+
+/// Review finding (session 16): `invert --codebook` took one shard of a build as a whole
+/// codebook without a word.
+#[test]
+fn a_shard_is_not_a_codebook_to_invert_with() {
+    let dir = tmp_dir("shard-invert");
+    let model = ToyModel::new(6, 10);
+    let p = small(&dir, "part0.vcb", Some((0, 2)), &model);
+    let e = read_expecting(&p, model.fingerprint()).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            CodebookError::Shard {
+                index: 0,
+                count: 2,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(e.to_string().contains("merge the shards first"), "{e}");
+    assert!(read_expecting(&small(&dir, "all.vcb", None, &model), model.fingerprint()).is_ok());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -258,8 +258,8 @@ impl AreaFunction {
 
     /// Parse the `vtinv tube` CSV format: one section per row `length_cm,area_cm2`, glottis
     /// first. Blank lines and `#` comments (whole-line or trailing) are ignored; the first
-    /// non-comment line may be a header (it is skipped if it does not parse as two numbers and
-    /// contains a letter). Errors name the 1-based line number.
+    /// non-comment line may be a header (it is skipped if it contains a letter and none of its
+    /// fields is a number). Errors name the 1-based line number.
     pub fn from_csv_str(text: &str) -> Result<AreaFunction, AcousticsError> {
         let mut sections = Vec::new();
         let mut seen_first = false;
@@ -305,7 +305,10 @@ impl AreaFunction {
                     }
                     sections.push(Section::new(length, area));
                 }
-                None if first && line.chars().any(|c| c.is_alphabetic()) => {}
+                // A header names columns: a first row with a number in it is a broken row.
+                None if first
+                    && line.chars().any(|c| c.is_alphabetic())
+                    && !fields.iter().any(|f| f.parse::<f64>().is_ok()) => {}
                 None => {
                     return Err(AcousticsError::Csv {
                         line: line_no,

@@ -11,7 +11,10 @@ use vtinv::io::{write_atomic, IoError};
 use vtinv::svg::{Panel, Svg};
 
 /// Default vowel table read by `info` and `plot` when it exists.
-pub const DEFAULT_TARGETS: &str = "tests/data/male_vowel_formants.csv";
+/// The default vowel table of `codebook info` and `plot`: the male vowel means of
+/// `tests/data/male_vowel_formants.csv`, built into the binary (the command works from any
+/// folder, and a file of that name in the current folder does not replace it).
+pub const DEFAULT_TARGETS: &str = include_str!("../../tests/data/male_vowel_formants.csv");
 
 #[derive(clap::Args)]
 pub struct CodebookArgs {
@@ -61,7 +64,7 @@ pub enum CodebookCommand {
         #[arg(long)]
         json: bool,
         /// Vowel table (CSV source,vowel_ipa,f1_hz,f2_hz,...) for the coverage figures
-        /// (default: tests/data/male_vowel_formants.csv if present).
+        /// (default: the built-in male vowel means, tests/data/male_vowel_formants.csv).
         #[arg(long)]
         targets: Option<PathBuf>,
     },
@@ -70,7 +73,7 @@ pub enum CodebookCommand {
         file: PathBuf,
         #[arg(long)]
         svg: PathBuf,
-        /// Vowel table to overlay (default: tests/data/male_vowel_formants.csv if present).
+        /// Vowel table to overlay (default: the built-in male vowel means, tests/data/male_vowel_formants.csv).
         #[arg(long)]
         targets: Option<PathBuf>,
     },
@@ -158,20 +161,15 @@ fn build(
 /// A vowel target: `source/vowel`, F1 (Hz), F2 (Hz).
 type Target = (String, f64, f64);
 
-/// Vowel targets `(source/vowel, F1, F2)` of a CSV table; `None` when the default table is
-/// absent (an explicit `--targets` file must exist).
+/// Vowel targets `(source/vowel, F1, F2)` of a CSV table: `--targets`, else the built-in one.
 fn load_targets(explicit: Option<&Path>) -> Result<Option<Vec<Target>>, vtinv::Error> {
-    let path = match explicit {
-        Some(p) => p.to_path_buf(),
-        None => {
-            let p = PathBuf::from(DEFAULT_TARGETS);
-            if !p.is_file() {
-                return Ok(None);
-            }
-            p
-        }
+    let (path, text) = match explicit {
+        Some(p) => (p.to_path_buf(), vtinv::io::read_text(p)?),
+        None => (
+            PathBuf::from("<built-in male vowel means>"),
+            DEFAULT_TARGETS.to_string(),
+        ),
     };
-    let text = std::fs::read_to_string(&path).map_err(|e| IoError::read(&path, e))?;
     let mut out = Vec::new();
     let mut header_seen = false;
     for (ln, line) in text.lines().enumerate() {

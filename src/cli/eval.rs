@@ -66,21 +66,27 @@ pub struct EvalArgs {
     /// result does not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Maximum formant of the analysis (Hz), or `auto` (chosen per recording, as `invert`).
-    #[arg(long, default_value = "5000", allow_negative_numbers = true)]
-    pub max_formant: String,
+    /// Maximum formant of the analysis (Hz), or `auto` (chosen per recording, as `invert`)
+    /// [default: 5000].
+    #[arg(long, allow_negative_numbers = true)]
+    pub max_formant: Option<String>,
     /// Let the inversion close the jaw through the upper teeth (as `invert
     /// --allow-jaw-through-teeth`).
     #[arg(long)]
     pub allow_jaw_through_teeth: bool,
     /// Closed-phase refit of the LPC on voiced frames: the fraction of each glottal period
     /// after a closure that the refit uses (0: off, the energy-weighted fit only, closer to
-    /// Praat; see README, Formant and F0 analysis).
-    #[arg(long, default_value_t = vtinv::analysis::AnalysisSettings::default().formant.closed_phase_fraction, allow_negative_numbers = true)]
-    pub closed_phase: f64,
+    /// Praat; see README, Formant and F0 analysis) [default: 0.3].
+    #[arg(long, allow_negative_numbers = true)]
+    pub closed_phase: Option<f64>,
     /// Nothing on stdout but the summary.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// `--max-formant` as given, or its default.
+fn max_formant_arg(args: &EvalArgs) -> &str {
+    args.max_formant.as_deref().unwrap_or("5000")
 }
 
 struct Shared {
@@ -115,7 +121,7 @@ impl Anatomy {
 pub fn run(args: EvalArgs) -> Result<Completion, Error> {
     let start = Instant::now();
     let pool = super::thread_pool(args.threads)?;
-    super::parse_max_formant(&args.max_formant)?;
+    super::parse_max_formant(max_formant_arg(&args))?;
     analysis_settings(&args).validate()?;
     check_files(&args, &[])?;
     let work = || -> Result<(super::Outputs, String, Completion), Error> {
@@ -181,7 +187,7 @@ fn load_shared(args: &EvalArgs, with_codebook: bool) -> Result<Shared, Error> {
         speaker,
         codebook,
         palate,
-        max_formant: super::parse_max_formant(&args.max_formant)?,
+        max_formant: super::parse_max_formant(max_formant_arg(args))?,
         allow_jaw_through_teeth: args.allow_jaw_through_teeth,
     })
 }
@@ -199,16 +205,18 @@ fn read_anatomy(pal: Option<&Path>, pha: Option<&Path>) -> Result<Anatomy, Error
 
 fn analysis_settings(args: &EvalArgs) -> AnalysisSettings {
     let mut s = AnalysisSettings::default();
-    if let Ok(Some(hz)) = super::parse_max_formant(&args.max_formant) {
+    if let Ok(Some(hz)) = super::parse_max_formant(max_formant_arg(args)) {
         s.formant.max_formant_hz = hz;
     }
-    s.formant.closed_phase_fraction = args.closed_phase;
+    if let Some(f) = args.closed_phase {
+        s.formant.closed_phase_fraction = f;
+    }
     s
 }
 
 /// `--max-formant auto` (the automatic ceiling).
 fn auto_ceiling(args: &EvalArgs) -> bool {
-    matches!(super::parse_max_formant(&args.max_formant), Ok(None))
+    matches!(super::parse_max_formant(max_formant_arg(args)), Ok(None))
 }
 
 /// Check a WAV (before any work) and return its duration.
@@ -256,10 +264,17 @@ fn run_one(args: &EvalArgs, txy_path: &Path) -> Result<(super::Outputs, String),
     if args.out_csv.is_some() {
         return Err(Error::InvalidArgument("--out-csv goes with --dir".into()));
     }
-    if args.estimate.is_some() && (args.codebook.is_some() || args.allow_jaw_through_teeth) {
+    if args.estimate.is_some()
+        && (args.codebook.is_some()
+            || args.allow_jaw_through_teeth
+            || args.max_formant.is_some()
+            || args.closed_phase.is_some()
+            || args.threads.is_some())
+    {
         return Err(Error::InvalidArgument(
-            "--codebook and --allow-jaw-through-teeth set up an inversion; --estimate scores \
-             one already made (give them to `vtinv invert` instead)"
+            "--codebook, --allow-jaw-through-teeth, --max-formant, --closed-phase and --threads \
+             set up an inversion; --estimate scores one already made (give them to `vtinv \
+             invert` instead)"
                 .into(),
         ));
     }

@@ -26,7 +26,8 @@ pub struct InvertArgs {
     pub input: Option<PathBuf>,
     /// Invert every WAV of this folder (STEM.wav, with STEM.lab or STEM.TextGrid beside it
     /// when there are labels), several at a time, into --out-dir: one STEM.json each, a
-    /// summary.csv and, when any file has labels, a segments.csv of them all.
+    /// summary.csv and a segments.csv of the labelled files (a header only when no file has
+    /// labels, so that no table of an earlier run is left behind).
     #[arg(long, requires = "out_dir", conflicts_with_all = ["out", "txy", "svg", "wav", "segments", "labels"])]
     pub dir: Option<PathBuf>,
     /// Output folder of --dir (created if missing).

@@ -263,6 +263,10 @@ pub fn run(args: &InvertArgs) -> Result<Completion, Error> {
     if !created_out_dir {
         super::check_files(&inputs, &outputs_named)?;
     }
+    // A stem too long for its output's name would stop the run half way (exit 2).
+    for p in &planned {
+        vtinv::io::check_file_name_length(p)?;
+    }
     let pool = super::thread_pool(args.threads)?;
     let speaker = super::load_speaker(args.speaker.as_ref())?;
     let forward = ModelForward::new(&speaker)?;

@@ -149,11 +149,22 @@ pub struct BuildReport {
     pub entries_per_s: f64,
 }
 
-/// The journal path of an output path: `OUT.partial`.
+/// The journal path of an output path: `OUT.partial`, or, when that name would be longer
+/// than a file name may be, `OUT` cut to 200 bytes + `.` + the CRC-32 of the whole name +
+/// `.partial` (the same output always has the same journal, so `--resume` finds it).
 pub fn journal_path(out: &Path) -> PathBuf {
-    let mut s = out.as_os_str().to_os_string();
-    s.push(".partial");
-    PathBuf::from(s)
+    use std::os::unix::ffi::{OsStrExt, OsStringExt};
+    const SUFFIX: &[u8] = b".partial";
+    let name = out.file_name().map_or(&[][..], |n| n.as_bytes());
+    if name.len() + SUFFIX.len() <= crate::io::MAX_FILE_NAME_BYTES {
+        let mut s = out.as_os_str().to_os_string();
+        s.push(".partial");
+        return PathBuf::from(s);
+    }
+    let mut short = name[..200].to_vec();
+    short.extend_from_slice(format!(".{:08x}", crc32fast::hash(name)).as_bytes());
+    short.extend_from_slice(SUFFIX);
+    out.with_file_name(std::ffi::OsString::from_vec(short))
 }
 
 fn check_output(layout: &EntryLayout, entry: u64, d: &EntryData) -> Result<Flags, CodebookError> {

@@ -610,14 +610,26 @@ pub fn read(path: &Path) -> Result<Codebook, CodebookError> {
     Codebook::decode(path, &bytes)
 }
 
-/// Read a codebook and refuse it unless it was built for the model/speaker `fingerprint`.
+/// Read a whole codebook (not one shard of a build) and refuse it unless it was built for the
+/// model/speaker `fingerprint`.
 pub fn read_expecting(path: &Path, fingerprint: u64) -> Result<Codebook, CodebookError> {
     let cb = read(path)?;
-    if cb.header.fingerprint != fingerprint {
+    let h = &cb.header;
+    if h.fingerprint != fingerprint {
         return Err(CodebookError::FingerprintMismatch {
             path: path.to_path_buf(),
-            found: cb.header.fingerprint,
+            found: h.fingerprint,
             expected: fingerprint,
+        });
+    }
+    if h.shard_count > 1 || h.n_entries() != h.total_entries {
+        return Err(CodebookError::Shard {
+            path: path.to_path_buf(),
+            index: h.shard_index,
+            count: h.shard_count,
+            start: h.entry_start,
+            end: h.entry_end,
+            total: h.total_entries,
         });
     }
     Ok(cb)

@@ -96,6 +96,19 @@ pub enum CodebookError {
         found: u64,
         expected: u64,
     },
+    /// A shard of a build where a whole codebook is needed (inversion).
+    #[error(
+        "{path}: this is shard {index}/{count} of a codebook build (entries {start}..{end} of \
+         {total}); merge the shards first (vtinv codebook merge PARTS... --out FILE)"
+    )]
+    Shard {
+        path: PathBuf,
+        index: u32,
+        count: u32,
+        start: u64,
+        end: u64,
+        total: u64,
+    },
     /// Parts given to [`merge()`] do not come from the same build.
     #[error("cannot merge {path}: {field} differs from {first}: {found} vs {expected}")]
     MergeMismatch {
