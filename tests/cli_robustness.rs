@@ -889,3 +889,36 @@ fn a_broken_first_row_is_not_a_header_and_the_vowel_table_is_built_in() {
     assert!(String::from_utf8_lossy(&o.stdout).contains("peterson_barney_1952/u"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Review findings (session 16): 1e308 was printed as a 309-digit number in the messages of
+/// numeric options, and the analysis time step of `formants --step-ms` in seconds.
+#[test]
+fn absurd_numbers_are_printed_short_and_in_the_options_unit() {
+    let dir = temp_dir("short-numbers");
+    let wav = vowel_wav(&dir);
+    for (args, needle) in [
+        (vec!["simulate", "--duration", "1e308"], "--duration 1e308"),
+        (vec!["simulate", "--f0", "1e308"], "--f0 1e308"),
+        (
+            vec!["simulate", "--activation", "GGp=1e308"],
+            "activation of GGp is 1e308",
+        ),
+        (
+            vec!["formants", s(&wav), "--closed-phase", "1e308"],
+            "fraction 1e308",
+        ),
+        (
+            vec!["invert", s(&wav), "--step-ms", "1e308"],
+            "--step-ms 1e308",
+        ),
+        (
+            vec!["formants", s(&wav), "--step-ms", "0.01"],
+            "time step 0.01 ms: must be in [0.1, 1000] ms",
+        ),
+    ] {
+        let o = vtinv(&args);
+        assert_clean_error(&o, needle);
+        assert!(String::from_utf8_lossy(&o.stderr).len() < 300);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -203,3 +203,22 @@ fn round_trip_write_read() {
     ));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Review finding (session 16): a value of 23 digits was reported as "not an integer".
+#[test]
+fn an_integer_beyond_64_bits_is_out_of_range_not_a_non_number() {
+    let line = LINE1.replacen("12000", "99999999999999999999999", 1);
+    let e = parse_txy(&format!("{line}\n"), p()).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            EvalError::IntegerOutOfRange {
+                line: 1,
+                column: 2,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(e.to_string().contains("out of range"), "{e}");
+}

@@ -170,8 +170,8 @@ impl AnalysisSettings {
         }
         if !(f.time_step_s.is_finite() && f.time_step_s >= 1e-4 && f.time_step_s <= 1.0) {
             return bad(format!(
-                "time step {} s: must be in [0.0001, 1] s",
-                compact_number(f.time_step_s)
+                "time step {} ms: must be in [0.1, 1000] ms",
+                compact_number(f.time_step_s * 1000.0)
             ));
         }
         if !(f.window_length_s.is_finite()
@@ -256,7 +256,7 @@ impl AnalysisSettings {
         {
             return bad(format!(
                 "closed-phase fraction {}: must be in [0, 0.9]",
-                f.closed_phase_fraction
+                compact_number(f.closed_phase_fraction)
             ));
         }
         if !(f.closed_phase_delay_ms.is_finite() && (0.0..=5.0).contains(&f.closed_phase_delay_ms))

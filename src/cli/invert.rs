@@ -138,7 +138,7 @@ impl RunSettings {
         if !(args.step_ms.is_finite() && args.step_ms >= 1.0 && args.step_ms <= 100.0) {
             return Err(Error::InvalidArgument(format!(
                 "--step-ms {}: must be 1-100 ms",
-                args.step_ms
+                vtinv::error::compact_number(args.step_ms)
             )));
         }
         let max_formant = super::parse_max_formant(&args.max_formant)?;

@@ -104,13 +104,13 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
     if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= 60.0) {
         return Err(Error::InvalidArgument(format!(
             "--duration {} must be in (0, 60] s",
-            args.duration
+            vtinv::error::compact_number(args.duration)
         )));
     }
     if !(args.frame_ms.is_finite() && args.frame_ms > 0.0) {
         return Err(Error::InvalidArgument(format!(
             "--frame-ms {} must be positive",
-            args.frame_ms
+            vtinv::error::compact_number(args.frame_ms)
         )));
     }
     if !(args.step_ms.is_finite() && (MIN_STEP_MS..=MAX_STEP_MS).contains(&args.step_ms)) {
@@ -139,7 +139,7 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
     if !(args.f0.is_finite() && (30.0..=1000.0).contains(&args.f0)) {
         return Err(Error::InvalidArgument(format!(
             "--f0 {} must be in [30, 1000] Hz",
-            args.f0
+            vtinv::error::compact_number(args.f0)
         )));
     }
     if !(8000..=192_000).contains(&args.sample_rate) {

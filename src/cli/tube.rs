@@ -39,7 +39,7 @@ pub fn run(args: TubeArgs) -> Result<(), vtinv::Error> {
     if !(args.max_freq.is_finite() && args.max_freq > 0.0 && args.max_freq <= 100_000.0) {
         return Err(vtinv::Error::InvalidArgument(format!(
             "--max-freq must be in (0, 100000] Hz, got {}",
-            args.max_freq
+            vtinv::error::compact_number(args.max_freq)
         )));
     }
     super::check_files(

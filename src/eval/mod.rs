@@ -74,6 +74,14 @@ pub enum EvalError {
         column: usize,
         value: String,
     },
+    /// An integer beyond the 64-bit range.
+    #[error("{path}:{line}: column {column}: {value} is out of range (more than 18 digits)")]
+    IntegerOutOfRange {
+        path: PathBuf,
+        line: usize,
+        column: usize,
+        value: String,
+    },
     /// A coordinate no pellet can have (1 m or more from the incisor), other than the missing
     /// code.
     #[error(

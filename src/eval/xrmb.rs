@@ -178,7 +178,7 @@ fn parse_int(path: &Path, line: usize, column: usize, s: &str) -> Result<i64, Ev
             value: s.to_string(),
         });
     }
-    s.parse::<i64>().map_err(|_| EvalError::NotANumber {
+    s.parse::<i64>().map_err(|_| EvalError::IntegerOutOfRange {
         path: path.to_path_buf(),
         line,
         column,

@@ -47,7 +47,7 @@ pub enum ModelError {
     Parameter(String),
     #[error("unknown muscle '{name}' (known: {known})")]
     UnknownMuscle { name: String, known: String },
-    #[error("activation of {muscle} is {value}, outside [0, 1]")]
+    #[error("activation of {muscle} is {}, outside [0, 1]", crate::error::compact_number(*value))]
     ActivationOutOfRange { muscle: String, value: f64 },
     #[error("the simulation diverged at t = {time_s:.4} s ({reason})")]
     Diverged { time_s: f64, reason: String },
