@@ -200,6 +200,14 @@ fn resume_skips_a_corrupted_chunk_and_refuses_foreign_journal() {
         "{err}"
     );
     assert!(err.to_string().contains("different build"));
+    // A damaged header of this build's own journal is called damaged (session 16 review:
+    // it was reported as another build's).
+    let journal = vtinv::codebook::build::journal_path(&out);
+    let mut bytes = std::fs::read(&journal).unwrap();
+    bytes[20] ^= 0x01;
+    std::fs::write(&journal, &bytes).unwrap();
+    let err = build(&ToyModel::new(8, 24), &sp, &o, &out).unwrap_err();
+    assert!(err.to_string().contains("header is damaged"), "{err}");
     // Without --resume the stale journal is simply replaced.
     let r = build(&ToyModel::new(8, 24), &sp, &opts(10), &out).unwrap();
     assert_eq!(r.chunks_reused, 0);

@@ -274,8 +274,15 @@ fn scan_journal(
         if head[..8] != JOURNAL_MAGIC {
             return Err(mismatch("not a codebook journal"));
         }
+        // A header whose own checksum fails is damaged, not another build's.
+        let n = head.len() - 4;
+        let stored = u32::from_le_bytes([head[n], head[n + 1], head[n + 2], head[n + 3]]);
+        if stored != crc32fast::hash(&head[..n]) {
+            return Err(mismatch("its header is damaged (checksum mismatch)"));
+        }
         return Err(mismatch(
-            "different model, speaker, seed, N, shard, sampling or chunk size",
+            "it belongs to a different build (model, speaker, seed, N, shard, sampling or \
+             chunk size)",
         ));
     }
     let mut chunks = BTreeMap::new();

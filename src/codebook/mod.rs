@@ -136,8 +136,8 @@ pub enum CodebookError {
     OverlappingShards { detail: String },
     /// A journal (`OUT.partial`) exists but belongs to another build.
     #[error(
-        "{path}: resume journal belongs to a different build ({reason}); delete it or build \
-         without --resume"
+        "{path}: cannot resume from this journal: {reason}; delete it or build without \
+         --resume"
     )]
     JournalMismatch { path: PathBuf, reason: String },
     /// The sampling specification or build options are inconsistent.
