@@ -68,6 +68,13 @@ fn quarter_wave(n: usize, length: f64) -> f64 {
     (2 * n + 1) as f64 * SOUND_SPEED / (4.0 * length)
 }
 
+/// A lossless tract's bandwidths are zero up to the peak search's resolution (Hz).
+const LOSSLESS_BANDWIDTH_MAX_HZ: f64 = 1.0;
+/// Viscous and thermal losses alone barely move a resonance (relative).
+const VISCOUS_SHIFT_REL_TOL: f64 = 0.005;
+/// F1-F3 of a measured area function resampled to the codebook's 40 sections (relative).
+const RESAMPLED_FORMANT_REL_TOL: f64 = 0.03;
+
 #[test]
 fn reference_tables_have_the_expected_vowels() {
     let fant = vowels("fant1960_area_functions.csv");
@@ -121,11 +128,14 @@ fn uniform_tube_lossless_quarter_wave_resonances() {
         }
         // Lossless: zero bandwidth.
         assert!(
-            f.bandwidths().iter().all(|&b| b < 1.0),
+            f.bandwidths()
+                .iter()
+                .all(|&b| b < LOSSLESS_BANDWIDTH_MAX_HZ),
             "{:?}",
             f.bandwidths()
         );
         let r = lossless_resonances(&af, 5000.0, 5).unwrap();
+        assert_eq!(r.len(), expected.len(), "{length} cm: reference {r:?}");
         for (got, want) in r.iter().zip(&expected) {
             assert!(
                 (got - want).abs() <= UNIFORM_REL_TOL * want,
@@ -193,7 +203,7 @@ fn losses_move_uniform_tube_resonances_as_theory_says() {
         }
         // Radiation lowers them (end correction); viscous and thermal losses barely move them.
         assert!(radiation.frequencies()[n] < f0);
-        assert!((viscous.frequencies()[n] - f0).abs() < 0.005 * f0);
+        assert!((viscous.frequencies()[n] - f0).abs() < VISCOUS_SHIFT_REL_TOL * f0);
         // Every loss widens the bandwidth from 0.
         for set in [&wall, &all, &radiation, &viscous] {
             assert!(set.bandwidths()[n] > lossless.bandwidths()[n] + 0.1);
@@ -266,7 +276,7 @@ fn resampled_vowels_keep_their_formants() {
         for n in 0..3 {
             let (x, y) = (a.frequencies()[n], b.frequencies()[n]);
             assert!(
-                (x - y).abs() < 0.03 * x,
+                (x - y).abs() < RESAMPLED_FORMANT_REL_TOL * x,
                 "{file} {v} F{}: {x} vs {y}",
                 n + 1
             );

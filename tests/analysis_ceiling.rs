@@ -12,8 +12,16 @@ use vtinv::inverse::groundtruth::{declining_f0, generate, GroundTruth};
 use vtinv::model::Speaker;
 
 /// Mean signed relative error of F2 and F3 over voiced frames against the true formants.
+/// Least share of the voiced frames whose F2 and F3 a bias is averaged over: a track that
+/// lost its formants has no bias to speak of, and must not pass for one without any.
+const MIN_MEASURED_SHARE: f64 = 0.8;
+
+/// Mean relative F2 and F3 error of the voiced frames against the true formants (each over
+/// at least [`MIN_MEASURED_SHARE`] of the voiced frames, asserted).
 fn f23_bias(forward: &ModelForward, gt: &GroundTruth, track: &Track) -> [f64; 2] {
     let (mut sum, mut n) = ([0.0; 2], [0usize; 2]);
+    let voiced = track.frames.iter().filter(|f| f.voiced).count();
+    assert!(voiced > 0, "premise: voiced frames");
     for f in track.frames.iter().filter(|f| f.voiced) {
         let truth = gt.formants_at(forward, f.time_s).unwrap();
         for q in 0..2 {
@@ -23,7 +31,15 @@ fn f23_bias(forward: &ModelForward, gt: &GroundTruth, track: &Track) -> [f64; 2]
             }
         }
     }
-    [sum[0] / n[0].max(1) as f64, sum[1] / n[1].max(1) as f64]
+    for q in 0..2 {
+        assert!(
+            n[q] as f64 >= MIN_MEASURED_SHARE * voiced as f64,
+            "F{} measured in {} of {voiced} voiced frames",
+            q + 2,
+            n[q]
+        );
+    }
+    [sum[0] / n[0] as f64, sum[1] / n[1] as f64]
 }
 
 /// A rounded back-to-front sequence (not one of the inversion round trip's).

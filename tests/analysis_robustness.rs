@@ -9,11 +9,14 @@ use proptest::prelude::*;
 use vtinv::analysis::testsignal::{steady_vowel, MALE_VOWELS};
 use vtinv::analysis::{
     analyse_samples, analyse_wav, probe_wav, AnalysisError, AnalysisSettings, ChannelSelect,
-    SampleKind,
+    SampleKind, WavSource,
 };
 
 /// F1 of a decoded synthetic /a/ must match the in-memory analysis this closely (relative).
 const DECODE_TOLERANCE: f64 = 0.02;
+/// A float32 sample against the f64 it was rounded from (|x| <= 1: half an f32 ulp at 1 is
+/// 6e-8).
+const F32_DECODE_TOLERANCE: f64 = 1e-7;
 /// Median F1 of each channel of a stereo file against its synthetic vowel's F1 (Hz):
 /// measured 0.002 Hz (/a/) and 0.021 Hz (/u/), session 10 (the fit is exact on these
 /// vowels, see analysis_accuracy); the bounds were 40 and 30 Hz. Swapped channels would be
@@ -355,7 +358,13 @@ fn max_formant_above_nyquist_is_an_error() {
     s.formant.max_formant_hz = 4000.0;
     let (track, _) = analyse_wav(&p, ChannelSelect::Mix, &s).unwrap();
     let f1 = median_f1(&track);
-    assert!((f1 - 730.0).abs() / 730.0 < 0.05, "8 kHz F1 {f1}");
+    // At 8 kHz with a 4000 Hz ceiling the LPC sees only four formants' worth of spectrum;
+    // 5 % (other_sample_rates_are_resampled allows 6 % between rates).
+    const LOW_RATE_F1_REL_TOL: f64 = 0.05;
+    assert!(
+        (f1 - 730.0).abs() / 730.0 < LOW_RATE_F1_REL_TOL,
+        "8 kHz F1 {f1}"
+    );
 }
 
 #[test]
@@ -426,6 +435,26 @@ fn every_sample_format_decodes_alike() {
             (info.sample_kind, info.bits_per_sample, info.frames),
             (kind, bits, x.len() as u64),
             "{name}"
+        );
+        // Sample by sample: within the format's quantisation step of the signal written
+        // (a wrong scale, offset or byte order would be far off; F1 alone would not see a
+        // gain or a sign).
+        let mut src = WavSource::open(&p, ChannelSelect::Mix).unwrap();
+        let mut decoded = Vec::new();
+        while src.read_block(&mut decoded, 4096).unwrap() > 0 {}
+        assert_eq!(decoded.len(), x.len(), "{name}");
+        let step = match kind {
+            SampleKind::Float => F32_DECODE_TOLERANCE,
+            SampleKind::Int => 1.0 / (1u64 << (bits - 1)) as f64,
+        };
+        let worst = decoded
+            .iter()
+            .zip(&x)
+            .map(|(d, e)| (d - e).abs())
+            .fold(0.0f64, f64::max);
+        assert!(
+            worst <= step,
+            "{name}: samples off by {worst:e} (step {step:e})"
         );
         let (track, _) = analyse(&p).unwrap();
         let f1 = median_f1(&track);
@@ -520,7 +549,11 @@ fn odd_sized_chunk_before_data_is_skipped() {
     b.extend_from_slice(b"LIST\x03\x00\x00\x00abc\x00");
     b.extend_from_slice(&base[36..]);
     let (track, _) = analyse(&write("odd_chunk.wav", &b)).unwrap();
-    assert!((median_f1(&track) - 730.0).abs() < 40.0);
+    // The chunk skipped right, the samples are the vowel's: the same exact fit as a clean
+    // file (CHANNEL_F1_TOL_HZ; a data offset of one byte would garble every sample).
+    let truth = MALE_VOWELS[2].1.formants_hz[0];
+    let f1 = median_f1(&track);
+    assert!((f1 - truth).abs() < CHANNEL_F1_TOL_HZ, "F1 {f1} vs {truth}");
 }
 
 /// Regression fixtures committed in tests/data/analysis/ (inputs found while fuzzing or

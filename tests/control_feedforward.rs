@@ -170,6 +170,12 @@ fn a_warm_started_hold_gives_the_same_run() {
         largest
     );
     assert!(largest <= WARM_START_AGREEMENT_CM, "{largest:e} cm");
+    // The warm start was used: the static solves began elsewhere, so the runs are not the
+    // same bits (a start that was silently ignored would give `largest == 0`).
+    assert!(
+        largest > 0.0,
+        "the warm start changed nothing: was it used?"
+    );
 }
 
 #[test]

@@ -62,8 +62,9 @@ const MAX_OVERALL_MEAN_RMSE_MM: f64 = 2.2;
 /// about 1.2 mm forward and 1.8 mm down).
 const MAX_CORRECTED_MEAN_RMSE_MM: f64 = 2.0;
 /// Mean distance of a tongue pellet to the estimated tongue outline on tp001, mm (session 10:
-/// 0.48-1.34 mm; over the ten tasks at most 2.0 mm).
-const MAX_OUTLINE_MEAN_MM: f64 = 5.0;
+/// 0.48-1.34 mm; over the ten tasks at most 2.0 mm): the largest plus about 0.7 mm, the
+/// margin of the round trip's bounds (it was 5 mm, which a tripled distance would pass).
+const MAX_OUTLINE_MEAN_MM: f64 = 2.0;
 /// RMSE of the true trajectory scored against itself once aligned, per pellet dimension, mm:
 /// what the µm rounding of the files, the linear interpolation of 5 ms samples and the fitted
 /// transform leave (session 10: 0.081 mm at most).
@@ -293,6 +294,7 @@ fn one_task_with_wav_then_the_same_inversion_as_estimate() {
     assert_eq!(od.len(), 4, "{od:?}");
     for o in od {
         let m = o["mean_mm"].as_f64().unwrap();
+        eprintln!("tp001 outline distance {o}");
         assert!(m.is_finite() && m < MAX_OUTLINE_MEAN_MM, "{o}");
     }
     let pic = std::fs::read_to_string(&svg).unwrap();

@@ -37,6 +37,11 @@ const MAX_STATIC_POINT_ERROR_MM: f64 = 3.0;
 const STATIC_NOISE_MARGIN_MM: f64 = 0.7;
 const AIA_STATIC_POINT_ERROR_MM: f64 = 2.22 + STATIC_NOISE_MARGIN_MM;
 const EO_STATIC_POINT_ERROR_MM: f64 = 1.20 + STATIC_NOISE_MARGIN_MM;
+// The per-sequence bounds are the tighter ones (the common bound alone could not fail).
+const _: () = assert!(
+    AIA_STATIC_POINT_ERROR_MM <= MAX_STATIC_POINT_ERROR_MM
+        && EO_STATIC_POINT_ERROR_MM <= MAX_STATIC_POINT_ERROR_MM
+);
 /// Mean relative F1-F4 misfit of the static inversion against the measured tracks, each
 /// formant, at most: issue 7's acceptance (2 %). Measured (sessions 9 and 10): a-i-a 1.0 /
 /// 1.1 / 0.5 / 1.0 %, e-o 0.2 / 0.5 / 1.6 / 0.6 %.
@@ -124,11 +129,6 @@ fn inversion_of_model_generated_speech() {
                 .join(" / ")
         );
         let med = common::median(f12);
-        assert!(
-            e_static / (n as f64) <= MAX_STATIC_POINT_ERROR_MM,
-            "{label}: static T1-T4 error {:.2} mm",
-            e_static / n as f64
-        );
         assert!(
             e_static / (n as f64) <= max_static_mm,
             "{label}: static T1-T4 error {:.2} mm above this sequence's {max_static_mm:.2} mm",

@@ -111,6 +111,7 @@ fn decoded_samples_are_hounds_bitwise() {
                     }
                 }
                 let mix = read_all(&path, ChannelSelect::Mix, block);
+                assert_eq!(mix.len(), reference[0].len(), "mix frames");
                 for (i, m) in mix.iter().enumerate() {
                     let expect = reference.iter().map(|ch| ch[i]).sum::<f64>() / channels as f64;
                     assert_eq!(m.to_bits(), expect.to_bits(), "mix sample {i}");

@@ -1143,6 +1143,10 @@ mod tests {
         assert_eq!(s.pulse(0.8), 0.0);
     }
 
+    /// Relative change of the lip-flow peak of the lossless tube's impulse response between
+    /// its first and its last 1000 samples.
+    const LOSSLESS_PEAK_TOL: f64 = 1e-3;
+
     #[test]
     fn lossless_uniform_tube_conserves_energy_shape() {
         // A lossless tube closed at the glottis, open (p = 0) at the lips: lip flow impulse
@@ -1157,11 +1161,24 @@ mod tests {
         let mut sim = TubeSimulator::new(&af, &s).unwrap();
         assert!((sim.length_cm() - 17.5).abs() <= 0.01 * 17.5);
         let mut peak: f64 = 0.0;
+        let (mut first, mut last) = (0.0f64, 0.0f64);
         for k in 0..10000 {
             let u = sim.step(if k == 0 { 1.0 } else { 0.0 });
             peak = peak.max(u.abs());
+            if k < 1000 {
+                first = first.max(u.abs());
+            } else if k >= 9000 {
+                last = last.max(u.abs());
+            }
         }
         assert!(peak <= 2.0 + 1e-9 && peak > 0.5, "{peak}");
+        // Lossless: the pulse still circulates undamped after 9000 samples (hundreds of round
+        // trips; measured: the same peak to the last bit); a spurious damping of 1e-5 per
+        // round trip would show here.
+        assert!(
+            (last - first).abs() <= LOSSLESS_PEAK_TOL * first,
+            "{first} -> {last}"
+        );
     }
 
     #[test]

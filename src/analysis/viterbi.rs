@@ -178,10 +178,14 @@ mod tests {
                 out.extend(v.push(l, |i, j| if i == j { 0.0 } else { 1.0 }));
             }
             out.extend(v.flush());
+            // Lag 1 decides each frame with one frame of look-ahead, too little to see that
+            // the switch to state 1 at frame 1 must be paid back: it is only checked to give
+            // one state per frame. Two frames suffice for the global path.
             if lag >= 2 {
                 assert_eq!(out, vec![0, 0, 0, 0], "lag {lag}");
             }
             assert_eq!(out.len(), 4);
+            assert!(out.iter().all(|&s| s < 2));
         }
     }
 }

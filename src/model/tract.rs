@@ -945,9 +945,18 @@ mod tests {
         assert!((l - 4.0).abs() < 1e-12 && a.len() == 8);
         let vol: f64 = t.sections.iter().map(|s| s.length_cm * s.area_cm2).sum();
         let vol2: f64 = a.iter().map(|v| v * 0.5).sum();
-        // The closed bin loses the volume of its open part only.
-        assert!(vol2 <= vol + 1e-9);
+        // Here the closed section is exactly one bin: every bit of volume is kept.
+        const VOLUME_TOL_CM3: f64 = 1e-9;
+        assert!((vol2 - vol).abs() < VOLUME_TOL_CM3, "{vol2} vs {vol}");
         assert!(a.contains(&0.0));
+        // A closure inside a bin closes the whole bin: it loses the volume of its open part
+        // (0.25 cm of 2 cm^2 = 0.5 cm^3) and nothing else.
+        let c = sh(vec![(1.0, 2.0), (0.25, 0.0), (0.75, 2.0)]);
+        let (ca, cl) = c.resampled(4);
+        assert!((cl - 2.0).abs() < 1e-12);
+        assert_eq!(ca[2], 0.0, "{ca:?}");
+        let cvol: f64 = ca.iter().map(|v| v * 0.5).sum();
+        assert!((cvol - (3.5 - 0.5)).abs() < VOLUME_TOL_CM3, "{ca:?}");
         let (b, _) = sh(vec![(1.0, 2.0), (1.0, 4.0)]).resampled(4);
         assert_eq!(b, vec![2.0, 2.0, 4.0, 4.0]);
     }
