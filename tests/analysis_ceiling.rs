@@ -31,12 +31,11 @@ fn f23_bias(forward: &ModelForward, gt: &GroundTruth, track: &Track) -> [f64; 2]
             }
         }
     }
-    for q in 0..2 {
+    for (q, &measured) in n.iter().enumerate() {
         assert!(
-            n[q] as f64 >= MIN_MEASURED_SHARE * voiced as f64,
-            "F{} measured in {} of {voiced} voiced frames",
-            q + 2,
-            n[q]
+            measured as f64 >= MIN_MEASURED_SHARE * voiced as f64,
+            "F{} measured in {measured} of {voiced} voiced frames",
+            q + 2
         );
     }
     [sum[0] / n[0] as f64, sum[1] / n[1] as f64]
