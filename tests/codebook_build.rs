@@ -204,7 +204,7 @@ fn resume_skips_a_corrupted_chunk_and_refuses_foreign_journal() {
     // it was reported as another build's).
     let journal = vtinv::codebook::build::journal_path(&out);
     let mut bytes = std::fs::read(&journal).unwrap();
-    bytes[20] ^= 0x01;
+    bytes[30] ^= 0x01; // inside the codebook header it carries
     std::fs::write(&journal, &bytes).unwrap();
     let err = build(&ToyModel::new(8, 24), &sp, &o, &out).unwrap_err();
     assert!(err.to_string().contains("header is damaged"), "{err}");

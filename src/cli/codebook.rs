@@ -10,7 +10,6 @@ use vtinv::codebook::{
 use vtinv::io::{write_atomic, IoError};
 use vtinv::svg::{Panel, Svg};
 
-/// Default vowel table read by `info` and `plot` when it exists.
 /// The default vowel table of `codebook info` and `plot`: the male vowel means of
 /// `tests/data/male_vowel_formants.csv`, built into the binary (the command works from any
 /// folder, and a file of that name in the current folder does not replace it).

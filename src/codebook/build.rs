@@ -274,10 +274,12 @@ fn scan_journal(
         if head[..8] != JOURNAL_MAGIC {
             return Err(mismatch("not a codebook journal"));
         }
-        // A header whose own checksum fails is damaged, not another build's.
+        // A header of this build's length whose own checksum fails is damaged, not another
+        // build's (magic 8 bytes, version 4, chunk size 8, then the codebook header's length).
         let n = head.len() - 4;
+        let same_length = head[20..24] == expected_header[20..24];
         let stored = u32::from_le_bytes([head[n], head[n + 1], head[n + 2], head[n + 3]]);
-        if stored != crc32fast::hash(&head[..n]) {
+        if same_length && stored != crc32fast::hash(&head[..n]) {
             return Err(mismatch("its header is damaged (checksum mismatch)"));
         }
         return Err(mismatch(
