@@ -75,7 +75,7 @@ pub enum EvalError {
         value: String,
     },
     /// An integer beyond the 64-bit range.
-    #[error("{path}:{line}: column {column}: {value} is out of range (more than 18 digits)")]
+    #[error("{path}:{line}: column {column}: {value} is out of range (beyond 64-bit integers)")]
     IntegerOutOfRange {
         path: PathBuf,
         line: usize,
