@@ -150,6 +150,7 @@ fn resume_keeps_finished_chunks_and_gives_identical_bytes() {
     let r = in_pool(2, || build(&model2, &sp, &o, &out)).unwrap();
     let n_chunks = N.div_ceil(37) as usize;
     assert_eq!(r.chunks_reused, 9);
+    assert_eq!(r.journal_records_discarded, 1, "the record cut short");
     assert_eq!(r.chunks_computed, n_chunks - 9);
     assert_eq!(
         model2.calls(),
@@ -185,6 +186,8 @@ fn resume_skips_a_corrupted_chunk_and_refuses_foreign_journal() {
     o.resume = true;
     let r = build(&model, &sp, &o, &out).unwrap();
     assert_eq!(r.chunks_reused, 4);
+    // ... and says so (session 16 review: the damaged record went unmentioned).
+    assert_eq!(r.journal_records_discarded, 1);
     assert_eq!(model.calls(), N - 4 * 37);
     assert!(std::fs::read(&out).unwrap() == reference);
 

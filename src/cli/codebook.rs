@@ -154,6 +154,13 @@ fn build(
         report.entries_per_s,
         report.chunks_reused
     );
+    if report.journal_records_discarded > 0 {
+        eprintln!(
+            "note: {} record(s) of the resume journal were damaged or incomplete and were \
+             computed again",
+            report.journal_records_discarded
+        );
+    }
     Ok(())
 }
 

@@ -141,6 +141,9 @@ pub struct BuildReport {
     pub chunks_total: usize,
     pub chunks_computed: usize,
     pub chunks_reused: usize,
+    /// Records of a resumed journal given up and recomputed: damaged (checksum) or incomplete
+    /// (a write cut short by the interruption).
+    pub journal_records_discarded: usize,
     pub entries_computed: u64,
     /// Entries of the file without an invalid flag.
     pub valid_entries: u64,
@@ -235,6 +238,8 @@ struct Journal {
     chunks: BTreeMap<u64, u64>,
     file: BufWriter<File>,
     end: u64,
+    /// Records of a resumed journal that were given up ([`JournalScan::discarded`]).
+    discarded: usize,
 }
 
 fn journal_header(chunk_size: usize, header: &[u8]) -> Vec<u8> {
@@ -249,13 +254,24 @@ fn journal_header(chunk_size: usize, header: &[u8]) -> Vec<u8> {
     j
 }
 
-/// Scan an existing journal; returns valid chunk offsets and the end of the last whole record.
+/// What a scan of an existing journal found.
+struct JournalScan {
+    /// chunk index -> offset of its payload.
+    chunks: BTreeMap<u64, u64>,
+    /// End of the last whole record (the journal is cut there).
+    end: u64,
+    /// Records given up: a checksum that fails, or bytes after the last whole record (a torn
+    /// write or garbage).
+    discarded: usize,
+}
+
+/// Scan an existing journal for its valid chunks.
 fn scan_journal(
     path: &Path,
     expected_header: &[u8],
     chunk_len: &dyn Fn(u64) -> Option<u64>,
     record_bytes: u64,
-) -> Result<(BTreeMap<u64, u64>, u64), CodebookError> {
+) -> Result<JournalScan, CodebookError> {
     let io_err = |e| CodebookError::Io(IoError::read(path, e));
     let mut f = File::open(path).map_err(io_err)?;
     let file_len = f.metadata().map_err(io_err)?.len();
@@ -266,7 +282,11 @@ fn scan_journal(
     let hlen = expected_header.len() as u64;
     if file_len < hlen {
         // A journal cut inside its header holds nothing: start again.
-        return Ok((BTreeMap::new(), 0));
+        return Ok(JournalScan {
+            chunks: BTreeMap::new(),
+            end: 0,
+            discarded: usize::from(file_len > 0),
+        });
     }
     let mut head = vec![0u8; expected_header.len()];
     f.read_exact(&mut head).map_err(io_err)?;
@@ -290,6 +310,7 @@ fn scan_journal(
     let mut chunks = BTreeMap::new();
     let mut pos = hlen;
     let mut buf = Vec::new();
+    let mut discarded = 0usize;
     loop {
         if pos + 12 > file_len {
             break;
@@ -317,10 +338,19 @@ fn scan_journal(
         let stored = u32::from_le_bytes([buf[p], buf[p + 1], buf[p + 2], buf[p + 3]]);
         if stored == h.finalize() {
             chunks.insert(idx, pos + 12);
+        } else {
+            discarded += 1;
         }
         pos += 12 + payload + 4;
     }
-    Ok((chunks, pos))
+    if pos < file_len {
+        discarded += 1;
+    }
+    Ok(JournalScan {
+        chunks,
+        end: pos,
+        discarded,
+    })
 }
 
 impl Journal {
@@ -332,10 +362,18 @@ impl Journal {
         record_bytes: u64,
     ) -> Result<Self, CodebookError> {
         let werr = |e| CodebookError::Io(IoError::write(path, e));
-        let (chunks, end) = if resume && path.exists() {
+        let JournalScan {
+            chunks,
+            end,
+            discarded,
+        } = if resume && path.exists() {
             scan_journal(path, header, chunk_len, record_bytes)?
         } else {
-            (BTreeMap::new(), 0)
+            JournalScan {
+                chunks: BTreeMap::new(),
+                end: 0,
+                discarded: 0,
+            }
         };
         let mut file = if end == 0 {
             let mut f = File::create(path).map_err(werr)?;
@@ -354,6 +392,7 @@ impl Journal {
             chunks,
             file: BufWriter::new(file),
             end,
+            discarded,
         })
     }
 
@@ -459,6 +498,7 @@ pub fn build<M: ForwardModel + ?Sized>(
     let journal = Journal::open(&jpath, &jheader, opts.resume, &chunk_len, rec)?;
 
     let chunks_reused = journal.chunks.len();
+    let journal_records_discarded = journal.discarded;
     let pending: Vec<u64> = (0..n_chunks)
         .filter(|c| !journal.chunks.contains_key(c))
         .collect();
@@ -541,6 +581,7 @@ pub fn build<M: ForwardModel + ?Sized>(
         chunks_total: n_chunks as usize,
         chunks_computed: computed,
         chunks_reused,
+        journal_records_discarded,
         entries_computed,
         valid_entries: valid,
         elapsed_s,
