@@ -2,8 +2,10 @@
 //! candidates that explain a frame equally well, the path takes the one with the least
 //! muscular effort; without the prior, ties go to the earlier candidate.
 
+mod common;
+
 use vtinv::analysis::{Frame, Track};
-use vtinv::codebook::{read, ModelForward};
+use vtinv::codebook::ModelForward;
 use vtinv::inverse::candidates::{best_path, FrameCandidates, Reading};
 use vtinv::inverse::{InversionSettings, Problem};
 use vtinv::model::Speaker;
@@ -16,8 +18,7 @@ fn effort(cb: &vtinv::codebook::Codebook, e: usize) -> f64 {
 fn equal_formant_costs_go_to_the_least_effort() {
     let speaker = Speaker::default_male();
     let fw = ModelForward::new(&speaker).unwrap();
-    let cb = read(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("codebooks/default.vtcb"))
-        .unwrap();
+    let cb = common::shipped_codebook();
     let problem = Problem::new(&fw, &speaker, &cb).unwrap();
     // The valid entries of largest and smallest effort.
     let valid: Vec<usize> = (0..cb.len()).filter(|&e| cb.flags(e).is_valid()).collect();

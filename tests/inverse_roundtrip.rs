@@ -18,7 +18,7 @@
 mod common;
 
 use vtinv::analysis::{analyse_samples, AnalysisSettings};
-use vtinv::codebook::{read, ModelForward};
+use vtinv::codebook::ModelForward;
 use vtinv::control::TargetSequence;
 use vtinv::inverse::groundtruth::{declining_f0, generate, ROUND_TRIP_SEQUENCES};
 use vtinv::inverse::{invert, InversionSettings, Problem, Source};
@@ -64,8 +64,7 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 fn inversion_of_model_generated_speech() {
     let speaker = Speaker::default_male();
     let fw = ModelForward::new(&speaker).unwrap();
-    let cb = read(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("codebooks/default.vtcb"))
-        .unwrap();
+    let cb = common::shipped_codebook();
     let problem = Problem::new(&fw, &speaker, &cb).unwrap();
     let settings = InversionSettings::default();
     println!(

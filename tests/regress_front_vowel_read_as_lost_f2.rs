@@ -5,8 +5,10 @@
 //! lay far from F1, where no tracker loses a formant. The reading now admits only an F2 within
 //! `LOST_F2_MAX_SEPARATION_HZ` above F1; a back rounded vowel's lost F2 is still read.
 
+mod common;
+
 use vtinv::analysis::{Frame, Track};
-use vtinv::codebook::{read, ModelForward};
+use vtinv::codebook::ModelForward;
 use vtinv::inverse::candidates::{frame_candidates, Reading, LOST_F2_MAX_SEPARATION_HZ};
 
 /// Two resonances this close can merge into one measured peak (Hz). Written out here rather
@@ -29,8 +31,7 @@ fn frame(formants: [f64; 4]) -> Frame {
 fn a_front_vowel_is_not_read_as_a_lost_f2_far_from_f1() {
     let speaker = Speaker::default_male();
     let fw = ModelForward::new(&speaker).unwrap();
-    let cb = read(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("codebooks/default.vtcb"))
-        .unwrap();
+    let cb = common::shipped_codebook();
     let problem = Problem::new(&fw, &speaker, &cb).unwrap();
     let settings = InversionSettings::default();
     let model_of =

@@ -3,6 +3,12 @@
 
 use vtinv::analysis::Track;
 
+/// The shipped default codebook (`codebooks/default.vtcb`).
+pub fn shipped_codebook() -> vtinv::codebook::Codebook {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("codebooks/default.vtcb");
+    vtinv::codebook::read(&path).expect("the shipped codebook reads")
+}
+
 /// Run the `vtinv` binary built for this test run.
 pub fn vtinv(args: &[&str]) -> std::process::Output {
     std::process::Command::new(env!("CARGO_BIN_EXE_vtinv"))
