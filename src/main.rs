@@ -1,6 +1,7 @@
 //! The `vtinv` command line: a thin layer over the library. Every error is printed as
 //! `error: ...` on stderr with exit code 2 (clap's usage errors also exit with 2); `invert
-//! --dir` and `eval --dir` exit with 1 when they skipped some inputs and did the others.
+//! --dir` and `eval --dir` exit with 1 when they skipped some inputs and did the others; a
+//! reader that closes standard output early ends the command quietly with 141.
 
 // Numerical code: `!(a > b)` is the NaN-rejecting comparison, on purpose, and index loops over
 // parallel arrays read closer to the formulas than iterator chains.
@@ -65,13 +66,20 @@ fn main() -> ExitCode {
         },
     };
     match result {
+        Ok(()) if cli::stdout_was_closed() => ExitCode::from(STDOUT_CLOSED_EXIT),
         Ok(()) => ExitCode::SUCCESS,
+        Err(error) if cli::is_closed_stdout(&error) => ExitCode::from(STDOUT_CLOSED_EXIT),
         Err(error) => {
             eprintln!("error: {}", printable(&error.to_string()));
             ExitCode::from(2)
         }
     }
 }
+
+/// Exit code when the reader of standard output went away (`vtinv codebook info F | head`):
+/// the shell's code for a process ended by SIGPIPE (128 + 13), as the Unix tools end. The
+/// command has finished its output files; nothing is printed.
+const STDOUT_CLOSED_EXIT: u8 = 141;
 
 /// A message with control characters (other than line breaks and tabs) escaped: error
 /// messages quote pieces of the input (a TOML excerpt, a file name), which may be binary.

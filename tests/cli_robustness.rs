@@ -200,6 +200,56 @@ fn a_failing_stdout_is_an_error_not_a_panic() {
     }
 }
 
+/// `vtinv args` with stdout on a pipe whose reader has already gone (`vtinv ... | head`
+/// after `head` quit): every write to it fails with "broken pipe".
+fn vtinv_stdout_closed(args: &[&str]) -> Output {
+    let (reader, writer) = std::io::pipe().expect("pipe");
+    drop(reader);
+    Command::new(env!("CARGO_BIN_EXE_vtinv"))
+        .args(args)
+        .stdout(Stdio::from(writer))
+        .stderr(Stdio::piped())
+        .output()
+        .expect("run vtinv")
+}
+
+/// Review finding (session 17): `vtinv codebook info F | head -2` printed "error: cannot
+/// write <stdout>: Broken pipe", and a command whose summary met a closed pipe threw its
+/// finished output files away. The reader's leaving is not an error: the command ends
+/// quietly with 141 (128 + SIGPIPE, as the Unix tools do) and still writes its files.
+#[test]
+fn a_reader_closing_stdout_ends_quietly_and_files_are_kept() {
+    let d = temp_dir("closed");
+    let areas = areas_csv(&d);
+    let wav = vowel_wav(&d);
+    let codebook = Path::new(env!("CARGO_MANIFEST_DIR")).join("codebooks/default.vtcb");
+    let spectrum = d.join("spectrum.csv");
+    let svg = d.join("tracks.svg");
+    let cases: Vec<(Vec<&str>, Option<&Path>)> = vec![
+        (vec!["codebook", "info", s(&codebook)], None),
+        (vec!["codebook", "info", s(&codebook), "--json"], None),
+        (
+            vec!["tube", s(&areas), "--spectrum", s(&spectrum)],
+            Some(&spectrum),
+        ),
+        (vec!["formants", s(&wav), "--svg", s(&svg)], Some(&svg)),
+    ];
+    for (args, file) in cases {
+        let o = vtinv_stdout_closed(&args);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(141), "{args:?}: {stderr}");
+        assert!(stderr.is_empty(), "{args:?}: {stderr}");
+        if let Some(f) = file {
+            // Complete: the same bytes as with stdout open.
+            let kept = std::fs::read(f).expect("output kept");
+            std::fs::remove_file(f).unwrap();
+            let o = common::vtinv(&args);
+            assert_eq!(o.status.code(), Some(0), "{args:?}");
+            assert_eq!(std::fs::read(f).unwrap(), kept, "{args:?}");
+        }
+    }
+}
+
 /// `--threads` beyond the documented bound (or 0) is refused at once, for every command that
 /// takes it.
 #[test]

@@ -192,7 +192,8 @@ fn duplicated_shard_is_refused() {
 
 /// Review finding (session 14): a file whose checksum holds but whose values no build writes
 /// (an activation of NaN, 1e30 or -5; a formant of NaN, infinity or 3e38 in a valid entry) was
-/// accepted and used. Each is refused, naming the entry.
+/// accepted and used. Each is refused, naming the entry. So are (session 17) a closed section,
+/// formants out of order and a bandwidth of zero in an entry flagged valid.
 #[test]
 fn impossible_values_under_a_valid_checksum_are_refused() {
     let dir = tmp_dir("values");
@@ -204,6 +205,9 @@ fn impossible_values_under_a_valid_checksum_are_refused() {
     let valid = (0..cb.len()).find(|&i| cb.flags(i).is_valid()).unwrap();
     let record = header_len + valid * 4 * words;
     let formant0 = record + 4 * (cb.layout().muscle_names.len() + cb.layout().n_sections + 1);
+    let area0 = record + 4 * cb.layout().muscle_names.len();
+    let bandwidth0 = formant0 + 4 * vtinv::codebook::N_FORMANTS;
+    let f2 = cb.entry(valid).formants[1] as f32;
     let patched = |offset: usize, value: f32| -> PathBuf {
         let mut b = bytes.clone();
         b[offset..offset + 4].copy_from_slice(&value.to_le_bytes());
@@ -221,6 +225,12 @@ fn impossible_values_under_a_valid_checksum_are_refused() {
         (formant0, f32::NAN, "formant"),
         (formant0, f32::INFINITY, "formant"),
         (formant0, 3e38, "formant"),
+        // Session 17 (review of session 16): an area of zero in an entry flagged open, and
+        // formants out of order, were accepted.
+        (area0, 0.0, "area 0"),
+        (area0, -0.0, "area -0"),
+        (formant0, f2, "not ascending"),
+        (bandwidth0, 0.0, "bandwidth 0"),
     ] {
         let e = read(&patched(offset, value)).unwrap_err();
         let text = e.to_string();

@@ -75,14 +75,14 @@ pub struct PitchCandidate {
 fn smooth_even_len(min: usize) -> usize {
     let is_smooth = |mut v: usize| {
         for f in [2, 3, 5] {
-            while v % f == 0 {
+            while v.is_multiple_of(f) {
                 v /= f;
             }
         }
         v == 1
     };
     let mut len = min.max(2);
-    while len % 2 != 0 || !is_smooth(len) {
+    while !len.is_multiple_of(2) || !is_smooth(len) {
         len += 1;
     }
     len
@@ -342,7 +342,7 @@ mod tests {
         assert_eq!(smooth_even_len(1025), 1080);
         for min in 1..3000 {
             let len = smooth_even_len(min);
-            assert!(len >= min && len % 2 == 0 && len <= 2 * min.max(2));
+            assert!(len >= min && len.is_multiple_of(2) && len <= 2 * min.max(2));
         }
     }
 

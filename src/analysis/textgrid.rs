@@ -116,7 +116,7 @@ fn decode(bytes: &[u8]) -> Option<std::borrow::Cow<'_, str>> {
     use std::borrow::Cow;
     let utf16 = |big_endian: bool| -> Option<Cow<'_, str>> {
         let body = &bytes[2..];
-        if body.len() % 2 != 0 {
+        if !body.len().is_multiple_of(2) {
             return None;
         }
         char::decode_utf16(utf16_units(body, big_endian))

@@ -133,9 +133,13 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
             let stdout = std::io::stdout();
             let mut w = std::io::BufWriter::new(stdout.lock());
             let path = std::path::Path::new("<stdout>");
-            let s = write_rows(&mut w, path)?;
-            w.flush().map_err(|e| IoError::write(path, e))?;
-            Some(s)
+            // A reader that stops early (`| head`) still gets the other outputs.
+            let mut s = None;
+            super::tolerate_closed_stdout((|| {
+                s = Some(write_rows(&mut w, path)?);
+                w.flush().map_err(|e| IoError::write(path, e).into())
+            })())?;
+            s
         }
     };
     if let Some(s) = &summary {

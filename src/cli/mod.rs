@@ -20,6 +20,7 @@ pub mod tube;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use vtinv::io::IoError;
 use vtinv::model::Speaker;
@@ -150,9 +151,41 @@ impl Outputs {
     }
 }
 
-/// Write text to standard output, reporting a failure (a closed pipe, a full disk) as an
-/// error instead of the panic of `print!`. When an output file went to standard output
-/// (`--out -`), the text goes to stderr instead.
+/// Set when the reader of standard output closed it early (`vtinv ... | head`): the command
+/// still finishes its output files, and `main` then exits quietly with 141.
+static STDOUT_CLOSED: AtomicBool = AtomicBool::new(false);
+
+/// Whether a write to standard output found it closed by its reader.
+pub fn stdout_was_closed() -> bool {
+    STDOUT_CLOSED.load(Ordering::Relaxed)
+}
+
+/// `error` is a write to standard output that found the pipe closed by its reader.
+pub fn is_closed_stdout(error: &vtinv::Error) -> bool {
+    matches!(
+        error,
+        vtinv::Error::Io(IoError::Write { path, source })
+            if path.as_os_str() == "<stdout>" && source.kind() == std::io::ErrorKind::BrokenPipe
+    )
+}
+
+/// The result of a write to standard output, with a pipe closed by its reader recorded (see
+/// [`stdout_was_closed`]) and not an error: the reader chose to stop, and the command's
+/// output files are still wanted.
+pub fn tolerate_closed_stdout(result: Result<(), vtinv::Error>) -> Result<(), vtinv::Error> {
+    match result {
+        Err(e) if is_closed_stdout(&e) => {
+            STDOUT_CLOSED.store(true, Ordering::Relaxed);
+            Ok(())
+        }
+        other => other,
+    }
+}
+
+/// Write text to standard output, reporting a failure (a full disk) as an error instead of
+/// the panic of `print!`; a pipe closed by its reader is not one
+/// ([`tolerate_closed_stdout`]). When an output file went to standard output (`--out -`), the
+/// text goes to stderr instead.
 pub fn print_stdout(text: &str) -> Result<(), vtinv::Error> {
     if vtinv::io::stdout_holds_output() {
         let mut err = std::io::stderr().lock();
@@ -163,9 +196,11 @@ pub fn print_stdout(text: &str) -> Result<(), vtinv::Error> {
     }
     let path = Path::new("<stdout>");
     let mut out = std::io::stdout().lock();
-    out.write_all(text.as_bytes())
-        .and_then(|()| out.flush())
-        .map_err(|e| IoError::write(path, e).into())
+    tolerate_closed_stdout(
+        out.write_all(text.as_bytes())
+            .and_then(|()| out.flush())
+            .map_err(|e| IoError::write(path, e).into()),
+    )
 }
 
 /// Worker threads of `--threads` beyond which a request is refused: far above any useful

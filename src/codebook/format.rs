@@ -448,7 +448,8 @@ impl EntryView<'_> {
 /// One record's values that no build writes, though the checksum holds (a file written by
 /// other software, or edited and re-summed): activations outside [0, 1] or not finite in any
 /// entry; in a valid entry, formants, bandwidths, length, areas or points that are not finite,
-/// or formants and the length outside what a vocal tract has. `values` are the record's
+/// formants and the length outside what a vocal tract has, formants not ascending, or an area
+/// or bandwidth that is not positive. `values` are the record's
 /// words before its flags.
 fn check_record(
     path: &Path,
@@ -491,8 +492,21 @@ fn check_record(
     if !(finite(bandwidths) && finite(areas) && finite(points_mm)) {
         return bad("non-finite bandwidth, area or point in a valid entry".into());
     }
-    if areas.iter().any(|a| *a < 0.0) {
-        return bad("negative area in a valid entry".into());
+    // A valid entry is open everywhere: a closed section (area <= 0) sets the closure flag.
+    if let Some(a) = areas.iter().find(|a| **a <= 0.0) {
+        return bad(format!(
+            "area {a} cm² in a valid entry (only closed entries have one)"
+        ));
+    }
+    if formants.windows(2).any(|w| w[0] >= w[1]) {
+        return bad(format!(
+            "formants {formants:?} Hz not ascending in a valid entry"
+        ));
+    }
+    if let Some(b) = bandwidths.iter().find(|b| **b <= 0.0) {
+        return bad(format!(
+            "bandwidth {b} Hz in a valid entry (a lossy tract has none <= 0)"
+        ));
     }
     Ok(())
 }
