@@ -295,7 +295,10 @@ fn grouped_model_shards_own_whole_groups_and_merge_byte_identically() {
         for i in (0..count).rev() {
             let shard = Shard::new(i, count).unwrap();
             let r = shard.range_grouped(n, 7);
-            assert!(r.start.is_multiple_of(7) && (r.end.is_multiple_of(7) || r.end == n), "{r:?}");
+            assert!(
+                r.start.is_multiple_of(7) && (r.end.is_multiple_of(7) || r.end == n),
+                "{r:?}"
+            );
             let mut o = BuildOptions::new(5, n);
             o.chunk_size = 10;
             o.shard = Some(shard);

@@ -57,6 +57,9 @@ const MAX_PELLET_RMSE_MM: f64 = 7.0;
 /// catch a regression of the headline figures, not the goal.
 const MIN_OVERALL_MEAN_R: f64 = 0.65;
 const MAX_OVERALL_MEAN_RMSE_MM: f64 = 2.2;
+/// The same with every task's frames pooled per pellet and dimension before r is taken
+/// (session 17: 0.869 with the shipped codebook): a regression bound.
+const MIN_POOLED_MEAN_R: f64 = 0.8;
 /// Over the ten tasks, T1-T4 mean RMSE after the tongue-region affine correction fitted on the
 /// other tasks (session 11: 1.76 mm, against 1.88 mm raw; the fitted maps are mostly a shift,
 /// about 1.2 mm forward and 1.8 mm down).
@@ -478,6 +481,21 @@ fn speaker_folder_gives_a_table_with_every_task() {
     assert!(
         stdout.contains(&format!("mean r {mean_r:.3}")),
         "summary line and JSON agree: {stdout}"
+    );
+    // Pooled over the tasks: r across the speaker's vowels, higher than within a task.
+    let pooled = stdout
+        .lines()
+        .find(|l| l.contains(&format!("pooled over the {} tasks", TASKS.len())))
+        .unwrap_or_else(|| panic!("no pooled line: {stdout}"));
+    let pooled_r: f64 = pooled
+        .split("mean r ")
+        .nth(1)
+        .and_then(|t| t.split(',').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{pooled}"));
+    assert!(
+        pooled_r >= MIN_POOLED_MEAN_R && pooled_r <= 1.0,
+        "pooled r {pooled_r}"
     );
     // The cross-validated tongue correction: each task fitted on the nine others, never on
     // itself (tests/eval_align.rs checks that), and reported next to the raw scores.

@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 use vtinv::eval::{
-    outline_distances, read_pal, read_pha, read_txy, resample_track, score, synth_txy,
-    write_fixture, FixtureOptions, Pellet, PelletTrack, ScoreSettings,
+    outline_distances, read_pal, read_pha, read_txy, resample_track, score, score_pooled,
+    synth_txy, write_fixture, FixtureOptions, Pellet, PelletTrack, ScoreSettings,
 };
 
 fn tmp_dir(name: &str) -> PathBuf {
@@ -281,4 +281,104 @@ fn still_series_have_no_correlation() {
     let small: Vec<f64> = moving.iter().map(|v| -4.2 + 1e-4 * v).collect();
     let r = pearson(&small, &moving).unwrap();
     assert!((r - 1.0).abs() < 1e-9, "{r}");
+}
+
+/// One task pooled is that task's own score, pellet by pellet.
+#[test]
+fn pooling_one_task_gives_its_own_scores() {
+    let measured = synth_txy(&tracks([0.0, 0.0]), &opts()).unwrap();
+    let est = tracks([0.15, -0.2]);
+    let settings = ScoreSettings::default();
+    let one = score(&est, &measured, &settings).unwrap();
+    let pooled = score_pooled(&[(&est, &measured)], &settings).unwrap();
+    assert_eq!(pooled.tasks, 1);
+    assert_eq!(pooled.pellets, one.pellets);
+    assert_eq!(pooled.tongue_mean_r, one.tongue_mean_r);
+    assert_eq!(pooled.tongue_mean_rmse_mm, one.tongue_mean_rmse_mm);
+}
+
+/// An estimate that stays at each task's mean position has no r within a task, but follows
+/// the pellet from task to task. Two tasks, the same motion shifted by ±0.5 cm in x: pooled,
+/// r_x = sqrt(B / (B + W)) with the between-task variance B = 0.25 cm² and the within-task
+/// variance W; the RMSE is the within-task spread sqrt(W).
+#[test]
+fn pooled_r_counts_the_differences_between_tasks() {
+    let base = tracks([0.0, 0.0]);
+    let t1: Vec<PelletTrack> = base
+        .iter()
+        .filter(|t| t.pellet == Pellet::T1)
+        .cloned()
+        .collect();
+    let shifted = |dx: f64| -> Vec<PelletTrack> {
+        t1.iter()
+            .map(|t| PelletTrack {
+                points: t
+                    .points
+                    .iter()
+                    .map(|p| p.map(|p| [p[0] + dx, p[1]]))
+                    .collect(),
+                ..t.clone()
+            })
+            .collect()
+    };
+    let exact = FixtureOptions::default();
+    let (a, b) = (shifted(-0.5), shifted(0.5));
+    let (ma, mb) = (
+        synth_txy(&a, &exact).unwrap(),
+        synth_txy(&b, &exact).unwrap(),
+    );
+    let xs = |m: &vtinv::eval::Txy| -> Vec<f64> {
+        m.frames
+            .iter()
+            .filter_map(|f| f[Pellet::T1.index()])
+            .map(|p| p[0])
+            .collect()
+    };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (xa, xb) = (xs(&ma), xs(&mb));
+    assert_eq!(xa.len(), xb.len());
+    // The estimate: constant at the task's mean, over the measured span.
+    let constant = |m: &vtinv::eval::Txy, x: f64| -> Vec<PelletTrack> {
+        vec![PelletTrack {
+            pellet: Pellet::T1,
+            times_s: m.times_s.clone(),
+            points: vec![Some([x, 0.0]); m.len()],
+        }]
+    };
+    let (ea, eb) = (constant(&ma, mean(&xa)), constant(&mb, mean(&xb)));
+    let settings = ScoreSettings::default();
+    // Within a task the constant estimate has no correlation.
+    assert_eq!(score(&ea, &ma, &settings).unwrap().pellets[0].x.r, None);
+    let pooled = score_pooled(&[(&ea, &ma), (&eb, &mb)], &settings).unwrap();
+    let within = |v: &[f64]| {
+        let m = mean(v);
+        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64
+    };
+    let w = 0.5 * (within(&xa) + within(&xb));
+    let between = 0.25 * (mean(&xb) - mean(&xa)).powi(2);
+    assert!((between - 0.25).abs() < 1e-6, "{between}");
+    let p = &pooled.pellets[0];
+    assert_eq!(p.frames, 2 * xa.len());
+    let expected_r = (between / (between + w)).sqrt();
+    assert!(
+        (p.x.r.unwrap() - expected_r).abs() < 1e-9,
+        "{:?} vs {expected_r}",
+        p.x.r
+    );
+    assert!(
+        (p.x.rmse_mm - 10.0 * w.sqrt()).abs() < 1e-9,
+        "{}",
+        p.x.rmse_mm
+    );
+    // A pellet given twice in a task is refused; so is a set of tasks with nothing to score.
+    let twice: Vec<PelletTrack> = ea.iter().chain(&ea).cloned().collect();
+    assert!(score_pooled(&[(&twice, &ma)], &settings).is_err());
+    let late: Vec<PelletTrack> = ea
+        .iter()
+        .map(|t| PelletTrack {
+            times_s: t.times_s.iter().map(|s| s + 100.0).collect(),
+            ..t.clone()
+        })
+        .collect();
+    assert!(score_pooled(&[(&late, &ma)], &settings).is_err());
 }

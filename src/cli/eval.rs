@@ -607,6 +607,20 @@ fn summary_text(dir: &Path, evals: &[Evaluation], skipped: &[(String, String)]) 
             fmt_opt(mean(&|e| cv(e).and_then(|s| s.tongue_mean_rmse_mm)), 2)
         );
     }
+    let tasks: Vec<(&[vtinv::eval::PelletTrack], &vtinv::eval::Txy)> = evals
+        .iter()
+        .map(|e| (e.aligned.as_slice(), &e.measured))
+        .collect();
+    if let Ok(p) = vtinv::eval::score_pooled(&tasks, &EvalSettings::default().score) {
+        outln!(
+            text,
+            "  pooled over the {} tasks (r and RMSE per pellet and dimension over all their \
+             frames, as the literature reports a test set), T1-T4: mean r {}, mean RMSE {} mm",
+            p.tasks,
+            fmt_opt(p.tongue_mean_r, 3),
+            fmt_opt(p.tongue_mean_rmse_mm, 2)
+        );
+    }
     for (task, why) in skipped {
         outln!(text, "  {task:<10}  skipped: {why}");
     }

@@ -239,6 +239,107 @@ fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
     (n > 0).then(|| s / n as f64)
 }
 
+/// The figures of one pellet from its `(estimate, measured)` pairs (at least one).
+fn pellet_score(pellet: Pellet, pairs: &[(Point, Point)]) -> PelletScore {
+    let ex: Vec<f64> = pairs.iter().map(|p| p.0[0]).collect();
+    let ey: Vec<f64> = pairs.iter().map(|p| p.0[1]).collect();
+    let mx: Vec<f64> = pairs.iter().map(|p| p.1[0]).collect();
+    let my: Vec<f64> = pairs.iter().map(|p| p.1[1]).collect();
+    let n = ex.len();
+    let dist: Vec<f64> = (0..n)
+        .map(|i| ((ex[i] - mx[i]).powi(2) + (ey[i] - my[i]).powi(2)).sqrt() * 10.0)
+        .collect();
+    PelletScore {
+        pellet,
+        frames: n,
+        x: dim_score(&ex, &mx),
+        y: dim_score(&ey, &my),
+        rmse_mm: (dist.iter().map(|d| d * d).sum::<f64>() / n as f64).sqrt(),
+        mean_distance_mm: dist.iter().sum::<f64>() / n as f64,
+    }
+}
+
+/// Mean of the available per-dimension r over `pellets` (T1-T4 only with `only_tongue`).
+fn mean_r(pellets: &[PelletScore], only_tongue: bool) -> Option<f64> {
+    mean(
+        pellets
+            .iter()
+            .filter(|p| !only_tongue || Pellet::TONGUE.contains(&p.pellet))
+            .flat_map(|p| [p.x.r, p.y.r])
+            .flatten(),
+    )
+}
+
+/// Mean of the per-dimension RMSE over `pellets` (T1-T4 only with `only_tongue`), mm.
+fn mean_rmse_mm(pellets: &[PelletScore], only_tongue: bool) -> Option<f64> {
+    mean(
+        pellets
+            .iter()
+            .filter(|p| !only_tongue || Pellet::TONGUE.contains(&p.pellet))
+            .flat_map(|p| [p.x.rmse_mm, p.y.rmse_mm]),
+    )
+}
+
+/// Scores of several tasks of one speaker taken together: per pellet and dimension, the
+/// scored frames of every task are pooled before RMSE and r are computed (r then measures
+/// how well the estimate follows the pellet across all the speaker's tasks, as the
+/// inversion literature reports it over a test set; [`ScoreReport::tongue_mean_r`] averaged
+/// over tasks measures it within each task, where a pellet may move only a few mm).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PooledScore {
+    /// Tasks pooled.
+    pub tasks: usize,
+    pub pellets: Vec<PelletScore>,
+    pub mean_r: Option<f64>,
+    pub mean_rmse_mm: Option<f64>,
+    pub tongue_mean_r: Option<f64>,
+    pub tongue_mean_rmse_mm: Option<f64>,
+}
+
+/// [`PooledScore`] of `tasks` (each: the estimated tracks, aligned to the recorded speaker,
+/// and the measured `.txy`), with the frames each task's [`score`] would use. A pellet is
+/// scored when it has at least `min_frames` frames over all tasks. Errors as [`score`] on a
+/// malformed estimate, and when no frame of any task can be scored.
+pub fn score_pooled(
+    tasks: &[(&[PelletTrack], &Txy)],
+    settings: &ScoreSettings,
+) -> Result<PooledScore, EvalError> {
+    let mut pairs: [Vec<(Point, Point)>; 8] = Default::default();
+    let mut present = [false; 8];
+    for (estimates, measured) in tasks {
+        let mut seen = [false; 8];
+        for tr in *estimates {
+            let i = tr.pellet.index();
+            if std::mem::replace(&mut seen[i], true) {
+                return Err(EvalError::Score(format!(
+                    "estimate of {} given twice",
+                    tr.pellet.name()
+                )));
+            }
+            present[i] = true;
+            pairs[i].extend(paired_frames(tr, measured, settings)?);
+        }
+    }
+    let pellets: Vec<PelletScore> = Pellet::ALL
+        .into_iter()
+        .filter(|p| present[p.index()] && pairs[p.index()].len() >= settings.min_frames.max(1))
+        .map(|p| pellet_score(p, &pairs[p.index()]))
+        .collect();
+    if pellets.is_empty() {
+        return Err(EvalError::Score(
+            "no frame of any task could be scored (no estimate overlaps its measured data)".into(),
+        ));
+    }
+    Ok(PooledScore {
+        tasks: tasks.len(),
+        mean_r: mean_r(&pellets, false),
+        mean_rmse_mm: mean_rmse_mm(&pellets, false),
+        tongue_mean_r: mean_r(&pellets, true),
+        tongue_mean_rmse_mm: mean_rmse_mm(&pellets, true),
+        pellets,
+    })
+}
+
 /// Score estimated pellet tracks against a measured `.txy`. Pellets without an estimate are
 /// not scored. Errors on malformed estimates (unsorted times, length mismatch, a pellet given
 /// twice) and when no frame can be scored at all.
@@ -256,26 +357,11 @@ pub fn score(
             return Err(EvalError::Score(format!("{what} given twice")));
         }
         let pairs = paired_frames(tr, measured, settings)?;
-        let ex: Vec<f64> = pairs.iter().map(|p| p.0[0]).collect();
-        let ey: Vec<f64> = pairs.iter().map(|p| p.0[1]).collect();
-        let mx: Vec<f64> = pairs.iter().map(|p| p.1[0]).collect();
-        let my: Vec<f64> = pairs.iter().map(|p| p.1[1]).collect();
-        let n = ex.len();
-        if n < settings.min_frames.max(1) {
+        if pairs.len() < settings.min_frames.max(1) {
             skipped.push(tr.pellet);
             continue;
         }
-        let dist: Vec<f64> = (0..n)
-            .map(|i| ((ex[i] - mx[i]).powi(2) + (ey[i] - my[i]).powi(2)).sqrt() * 10.0)
-            .collect();
-        pellets.push(PelletScore {
-            pellet: tr.pellet,
-            frames: n,
-            x: dim_score(&ex, &mx),
-            y: dim_score(&ey, &my),
-            rmse_mm: (dist.iter().map(|d| d * d).sum::<f64>() / n as f64).sqrt(),
-            mean_distance_mm: dist.iter().sum::<f64>() / n as f64,
-        });
+        pellets.push(pellet_score(tr.pellet, &pairs));
     }
     if pellets.is_empty() && !estimates.is_empty() && measured.len() < settings.min_frames {
         return Err(EvalError::Score(format!(
@@ -292,23 +378,7 @@ pub fn score(
                 .into(),
         ));
     }
-    let rs = |only_tongue: bool| {
-        mean(
-            pellets
-                .iter()
-                .filter(|p| !only_tongue || Pellet::TONGUE.contains(&p.pellet))
-                .flat_map(|p| [p.x.r, p.y.r])
-                .flatten(),
-        )
-    };
-    let rmses = |only_tongue: bool| {
-        mean(
-            pellets
-                .iter()
-                .filter(|p| !only_tongue || Pellet::TONGUE.contains(&p.pellet))
-                .flat_map(|p| [p.x.rmse_mm, p.y.rmse_mm]),
-        )
-    };
+    let (rs, rmses) = (|t| mean_r(&pellets, t), |t| mean_rmse_mm(&pellets, t));
     let measured_span_s = match (measured.times_s.first(), measured.times_s.last()) {
         (Some(&a), Some(&b)) => Some([a, b]),
         _ => None,
