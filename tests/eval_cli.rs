@@ -494,7 +494,7 @@ fn speaker_folder_gives_a_table_with_every_task() {
         .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| panic!("{pooled}"));
     assert!(
-        pooled_r >= MIN_POOLED_MEAN_R && pooled_r <= 1.0,
+        (MIN_POOLED_MEAN_R..=1.0).contains(&pooled_r),
         "pooled r {pooled_r}"
     );
     // The cross-validated tongue correction: each task fitted on the nine others, never on

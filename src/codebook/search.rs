@@ -163,6 +163,11 @@ impl<const D: usize> KdTree<D> {
     /// Build over `points`; point `i` gets index `i`. Non-finite points are left out.
     /// At most `u32::MAX` points.
     pub fn new(points: &[[f64; D]]) -> Result<Self, CodebookError> {
+        if D == 0 {
+            return Err(CodebookError::Spec(
+                "a k-d tree needs at least one dimension".into(),
+            ));
+        }
         if points.len() >= u32::MAX as usize {
             return Err(CodebookError::Spec(
                 "too many points for the k-d tree".into(),
@@ -265,6 +270,8 @@ impl<const D: usize> KdTree<D> {
         if k == 0 || self.items.is_empty() || !query.iter().all(|v| v.is_finite()) {
             return Vec::new();
         }
+        // More neighbours than points is all of them (and `k` sizes a buffer).
+        let k = k.min(self.items.len());
         let mut best = Best {
             k,
             v: Vec::with_capacity(k + 1),
@@ -329,6 +336,11 @@ impl FormantIndex {
     /// Entries indexed.
     pub fn len(&self) -> usize {
         self.tree.len()
+    }
+
+    /// The codebook entries indexed (local indices), in tree point order.
+    pub fn entry_indices(&self) -> &[usize] {
+        &self.entries
     }
     pub fn is_empty(&self) -> bool {
         self.tree.is_empty()

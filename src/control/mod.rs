@@ -362,7 +362,7 @@ pub fn articulate_at(
     settings: ControllerSettings,
     queries: &[f64],
 ) -> Result<Vec<ArticulationFrame>, ControlError> {
-    let steps = (sequence.end_s() / settings.step_s).round() as usize;
+    let steps = run_steps(sequence, settings.step_s)?;
     let times: Vec<f64> = (0..=steps).map(|k| k as f64 * settings.step_s).collect();
     let mut keep = vec![false; steps + 1];
     keep[steps] = true;
@@ -372,6 +372,32 @@ pub fn articulate_at(
         keep[k.min(steps)] = true;
     }
     run_controlled(model, workspace, sequence, settings, &|k, _| keep[k])
+}
+
+/// Most time steps of one controlled run: 20 000 s at the default 2 ms step, far beyond any
+/// recording; a longer run is a mistake (a hold of 1e300 s, a step of 1 ns), refused before
+/// anything is allocated for it.
+pub const MAX_RUN_STEPS: usize = 10_000_000;
+
+/// Time steps of the run through `sequence` (to its end, [`TargetSequence::end_s`]), checked:
+/// the step as the simulator accepts it, a finite end, at most [`MAX_RUN_STEPS`].
+fn run_steps(sequence: &TargetSequence, step_s: f64) -> Result<usize, ControlError> {
+    SimulatorSettings {
+        step_s,
+        ..Default::default()
+    }
+    .validate()?;
+    let end = sequence.end_s();
+    let steps = end / step_s;
+    if !(end.is_finite() && end >= 0.0 && steps <= MAX_RUN_STEPS as f64) {
+        return Err(ControlError::Sequence(format!(
+            "the run would end at {} s, more than {MAX_RUN_STEPS} steps of {} ms (check the \
+             target times and hold_s)",
+            crate::error::compact_number(end),
+            crate::error::compact_number(1e3 * step_s)
+        )));
+    }
+    Ok(steps.round() as usize)
 }
 
 /// The controlled run of [`articulate`]; `keep(k, steps)` says whether step k's frame is kept
@@ -395,7 +421,7 @@ fn run_controlled(
     };
     let mut sim = Simulator::new(model, sim_settings)?;
     let mut controller = Controller::new(model.muscle_names().len(), settings);
-    let steps = (sequence.end_s() / settings.step_s).round() as usize;
+    let steps = run_steps(sequence, settings.step_s)?;
     let points = |x: &[V3]| -> Vec<[f64; 2]> {
         workspace
             .points

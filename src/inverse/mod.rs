@@ -61,6 +61,8 @@ pub use output::{Inversion, InversionFrame, InversionSummary, Source, TargetOut}
 pub enum InverseError {
     #[error("invalid inversion settings: {0}")]
     Settings(String),
+    #[error("invalid formant track: {0}")]
+    Track(String),
     #[error("the codebook does not fit the model: {0}")]
     CodebookMismatch(String),
     #[error("linearisation failed: {0}")]
@@ -356,6 +358,59 @@ impl<'a> Problem<'a> {
         })
     }
 
+    /// Check the fields (they are public, and [`invert`] trusts them): one name and one bound
+    /// pair per muscle of the codebook, bounds within [0, 1], free muscles, antagonist pairs
+    /// and jump points that exist, an index over entries of this codebook.
+    pub fn validate(&self) -> Result<(), InverseError> {
+        let bad = |m: String| Err(InverseError::Settings(format!("problem: {m}")));
+        let layout = self.codebook.layout();
+        let n = layout.muscle_names.len();
+        if self.muscle_names != layout.muscle_names {
+            return bad("muscle_names differ from the codebook's".into());
+        }
+        if self.lower.len() != n || self.upper.len() != n {
+            return bad(format!(
+                "{} lower and {} upper bounds for {n} muscles",
+                self.lower.len(),
+                self.upper.len()
+            ));
+        }
+        for (i, (lo, hi)) in self.lower.iter().zip(&self.upper).enumerate() {
+            if !(0.0 <= *lo && lo <= hi && *hi <= 1.0) {
+                return bad(format!(
+                    "bounds of {} are [{lo}, {hi}]: need 0 <= lower <= upper <= 1",
+                    self.muscle_names[i]
+                ));
+            }
+        }
+        if self.free.windows(2).any(|w| !(w[0] < w[1])) || self.free.iter().any(|&i| i >= n) {
+            return bad(format!("free muscles must be increasing indices below {n}"));
+        }
+        if let Some((a, b)) = self
+            .antagonists
+            .iter()
+            .find(|(a, b)| *a >= n || *b >= n || a == b)
+        {
+            return bad(format!("antagonist pair ({a}, {b}) with {n} muscles"));
+        }
+        let points = layout.point_names.len();
+        if let Some(j) = self.jump_points.iter().find(|&&j| j >= points) {
+            return bad(format!("jump point {j} with {points} codebook points"));
+        }
+        if let Some(i) = self
+            .index
+            .entry_indices()
+            .iter()
+            .find(|&&i| i >= self.codebook.len())
+        {
+            return bad(format!(
+                "the index holds entry {i}, the codebook has {}",
+                self.codebook.len()
+            ));
+        }
+        Ok(())
+    }
+
     /// Named activations of a MAP.
     pub fn named(&self, map: &[f64]) -> BTreeMap<String, f64> {
         self.muscle_names
@@ -377,6 +432,8 @@ pub fn invert(
     progress: Progress<'_>,
 ) -> Result<Inversion, InverseError> {
     settings.validate()?;
+    check_frame_times(track)?;
+    problem.validate()?;
     if settings.keep_jaw_out_of_teeth != problem.excludes_jaw_through_teeth {
         return Err(InverseError::Settings(format!(
             "keep_jaw_out_of_teeth is {} but the problem was set up with \
@@ -406,6 +463,32 @@ pub fn invert(
     }
     output::unscale(&mut inversion, track, scale);
     Ok(inversion)
+}
+
+/// Frame times `invert` accepts: finite, at or after 0 s (the dynamic re-simulation starts
+/// the model at 0 s), strictly increasing. A track from [`crate::analysis`] always has them;
+/// one built by hand may not.
+fn check_frame_times(track: &Track) -> Result<(), InverseError> {
+    let mut previous = None;
+    for (i, f) in track.frames.iter().enumerate() {
+        let t = f.time_s;
+        if !(t.is_finite() && t >= 0.0) {
+            return Err(InverseError::Track(format!(
+                "frame {i} is at {} s: frame times must be finite and >= 0",
+                crate::error::compact_number(t)
+            )));
+        }
+        if previous.is_some_and(|p| !(t > p)) {
+            return Err(InverseError::Track(format!(
+                "frame {i} at {} s does not follow frame {} at {} s: times must increase",
+                crate::error::compact_number(t),
+                i - 1,
+                crate::error::compact_number(previous.unwrap_or(t))
+            )));
+        }
+        previous = Some(t);
+    }
+    Ok(())
 }
 
 /// The track with every formant divided by `scale` (bandwidths too).

@@ -188,6 +188,8 @@ fn barycentric(p: V2, a: V2, b: V2, c: V2) -> [f64; 3] {
 impl Body {
     /// Build the network of a speaker.
     pub fn build(speaker: &Speaker) -> Result<Body, ModelError> {
+        // `Speaker`'s fields are public: one edited in code has not been through `from_json`.
+        speaker.validate()?;
         let bad = |m: String| ModelError::Speaker(m);
         let t = &speaker.tongue;
         let origin = V2::new(t.fan_origin[0], t.fan_origin[1]);
@@ -677,6 +679,20 @@ fn expand_fibre(f: &FibreSpec, muscle: &str) -> Result<Vec<Vec<(AnchorSpec, usiz
         "all" => vec![1, 0, 2],
         _ => vec![],
     };
+    // Indices are checked before any range is expanded: `rings: [0, 2^40]` would otherwise
+    // allocate terabytes before the node check below.
+    if let Some(ray) = f.rays.iter().find(|&&r| r >= RAYS) {
+        return Err(bad(format!(
+            "ray {ray} is outside the mesh (0-{})",
+            RAYS - 1
+        )));
+    }
+    if let Some(ring) = f.rings.iter().find(|&&r| r >= RINGS) {
+        return Err(bad(format!(
+            "ring {ring} is outside the mesh (0-{})",
+            RINGS - 1
+        )));
+    }
     let mut chains: Vec<Vec<(AnchorSpec, usize)>> = Vec::new();
     match f.path.as_deref() {
         None => {

@@ -31,7 +31,7 @@ mod statics;
 pub mod tract;
 
 pub use mesh::{Body, V3};
-pub use simulate::{Simulator, SimulatorSettings, StepReport};
+pub use simulate::{Simulator, SimulatorSettings, StepReport, MAX_STEP_S, MIN_STEP_S};
 pub use speaker::Speaker;
 pub use statics::{static_equilibrium, StaticSettings, StaticSolution, StaticStatus};
 

@@ -77,12 +77,20 @@ impl Default for SimulatorSettings {
     }
 }
 
+/// Smallest time step (s): far below the 62.5 µs of the finest convergence reference, and
+/// large enough that a run's step count stays countable.
+pub const MIN_STEP_S: f64 = 1e-6;
+/// Largest time step (s) the simulator accepts (the controller steps 2 ms, `simulate` at most
+/// 20 ms).
+pub const MAX_STEP_S: f64 = 0.02;
+
 impl SimulatorSettings {
+    /// The step within [[`MIN_STEP_S`], [`MAX_STEP_S`]] and at least one Newton iteration.
     pub fn validate(&self) -> Result<(), ModelError> {
-        if !(self.step_s.is_finite() && self.step_s > 0.0 && self.step_s <= 0.02) {
+        if !(self.step_s.is_finite() && self.step_s >= MIN_STEP_S && self.step_s <= MAX_STEP_S) {
             return Err(ModelError::Parameter(format!(
-                "time step {} s must be in (0, 0.02] s",
-                self.step_s
+                "time step {} s must be in [{MIN_STEP_S:e}, {MAX_STEP_S}] s",
+                crate::error::compact_number(self.step_s)
             )));
         }
         if self.max_newton_iterations == 0 {
@@ -211,6 +219,13 @@ impl Simulator {
         x0: &[V3],
     ) -> Result<Simulator, ModelError> {
         settings.validate()?;
+        if x0.len() != model.body.rest.len() {
+            return Err(ModelError::Parameter(format!(
+                "initial shape has {} nodes, the model {}",
+                x0.len(),
+                model.body.rest.len()
+            )));
+        }
         let sys = &model.system;
         let nr = 3 * sys.dofs.n_reduced();
         let mut q0 = vec![0.0; nr];

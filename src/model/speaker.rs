@@ -200,7 +200,10 @@ impl Speaker {
         fnv1a(canonical.as_bytes())
     }
 
-    fn validate(&self) -> Result<(), ModelError> {
+    /// Check the description: counts the mesh needs, required points and muscles, finite
+    /// coordinates of sensible size. [`Speaker::from_json`] and [`super::Body::build`] (so [`super::Model::new`]) call it,
+    /// so a speaker edited in code is checked too.
+    pub fn validate(&self) -> Result<(), ModelError> {
         // No anatomy coordinate is half a metre from the origin: such a value is a unit or
         // typing error.
         const MAX_COORDINATE_CM: f64 = 50.0;
