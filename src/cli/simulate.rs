@@ -42,7 +42,7 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub wav: Option<PathBuf>,
     /// Area function of every written frame (CSV: time_s,section,length_cm,area_cm2; glottis
-    /// first).
+    /// first; the main tract only, without the piriform fossae side branches).
     #[arg(long)]
     pub area: Option<PathBuf>,
     /// Sample rate of --wav (Hz).
