@@ -33,6 +33,7 @@ use super::mesh::{Body, NODES, RAYS, RINGS, TONGUE_NODES, V3};
 /// How a full node maps to reduced coordinates: X_full = diag(1, 1, z_sign) q_reduced.
 #[derive(Debug, Clone, Copy)]
 pub struct DofTarget {
+    /// Reduced node index r: its x, y, z are entries 3r, 3r + 1, 3r + 2 of reduced vectors.
     pub reduced: usize,
     /// +1 (left or own), -1 (mirrored right side), 0 (midsagittal: z pinned).
     pub z_sign: f64,
@@ -41,12 +42,15 @@ pub struct DofTarget {
 /// Reduced degrees of freedom of a body.
 #[derive(Debug, Clone)]
 pub struct DofMap {
+    /// The reduced target of every full node.
     pub target: Vec<DofTarget>,
     /// For each reduced node, the full node it is (the left or midsagittal one).
     pub representative: Vec<usize>,
 }
 
 impl DofMap {
+    /// Reduced nodes of `body`: the midsagittal tongue nodes and the left-side nodes, in node
+    /// order; a right-side node maps to its mirror's.
     pub fn new(body: &Body) -> DofMap {
         let mut target = vec![
             DofTarget {
@@ -93,6 +97,7 @@ impl DofMap {
         }
     }
 
+    /// Number of reduced nodes (reduced vectors have 3 entries per node).
     pub fn n_reduced(&self) -> usize {
         self.representative.len()
     }
@@ -137,15 +142,20 @@ impl DofMap {
 /// Position of a 3x3 block in the CSC values: entry (u, v) is at `base + v * stride + u`.
 #[derive(Debug, Clone, Copy)]
 pub struct BlockSlot {
+    /// Index in the values of block entry (0, 0).
     pub base: u32,
+    /// Distance in the values between consecutive columns of the block.
     pub stride: u32,
 }
 
 /// The fixed block sparsity pattern over reduced nodes, in full CSC form.
 #[derive(Debug, Clone)]
 pub struct Pattern {
+    /// Matrix dimension (3 x reduced nodes).
     pub n: usize,
+    /// Start of each column in `row_idx` and the values (n + 1 entries).
     pub col_ptr: Vec<usize>,
+    /// Row of each stored value, ascending within a column.
     pub row_idx: Vec<usize>,
     /// Sorted block rows of each block column.
     block_rows: Vec<Vec<usize>>,
@@ -198,6 +208,7 @@ impl Pattern {
         })
     }
 
+    /// Number of stored values (both triangles).
     pub fn nnz(&self) -> usize {
         self.row_idx.len()
     }
@@ -206,16 +217,19 @@ impl Pattern {
 /// Matrix values on a pattern, with block accumulation through the reduction.
 #[derive(Debug, Clone)]
 pub struct MatrixValues {
+    /// Stored values, in the pattern's CSC order.
     pub values: Vec<f64>,
 }
 
 impl MatrixValues {
+    /// A zero matrix on pattern `p`.
     pub fn zeros(p: &Pattern) -> MatrixValues {
         MatrixValues {
             values: vec![0.0; p.nnz()],
         }
     }
 
+    /// Set every value to zero (the pattern stays).
     pub fn clear(&mut self) {
         self.values.iter_mut().for_each(|v| *v = 0.0);
     }
@@ -315,6 +329,8 @@ impl std::fmt::Debug for SpdSolver {
 pub struct NotPositiveDefinite;
 
 impl SpdSolver {
+    /// Symbolic analysis (AMD ordering, supernodes) of pattern `p`; unfactorised until
+    /// [`SpdSolver::factorize`].
     pub fn new(p: &Pattern) -> SpdSolver {
         let full =
             SymbolicSparseColMat::new_checked(p.n, p.n, p.col_ptr.clone(), None, p.row_idx.clone());

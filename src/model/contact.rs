@@ -52,6 +52,7 @@ pub struct WallIndex {
 }
 
 impl WallIndex {
+    /// Prepare `wall` (segment vectors and bounding boxes, computed once).
     pub fn new(wall: &Wall) -> WallIndex {
         let pts = &wall.points;
         let segments: Vec<IndexedSegment> = pts

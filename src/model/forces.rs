@@ -22,8 +22,11 @@ pub const CONTACT_FIRST_RING: usize = 4;
 /// Coefficients of the matrix assembled with the forces: mass M + damping D + stiffness K.
 #[derive(Debug, Clone, Copy)]
 pub struct MatrixCoefficients {
+    /// Factor of the mass matrix M (1/s²): 2/h² in a Houbolt step, 1/tau² in statics.
     pub mass: f64,
+    /// Factor of the damping matrix D (1/s): 11/(6h) in a Houbolt step, 0 in statics.
     pub damping: f64,
+    /// Factor of the stiffness matrix K (1 in both).
     pub stiffness: f64,
     /// Keep the negative geometric stiffness of compressed links (the exact tangent, which
     /// Newton needs for fast convergence in soft rigid-body modes); when false it is clipped
@@ -40,6 +43,7 @@ pub struct MaxwellStep<'a> {
     pub force: [&'a [f64]; 3],
     /// Unit lengths at t, t - h, t - 2h.
     pub length: [&'a [f64]; 3],
+    /// Time step (s).
     pub h: f64,
 }
 
@@ -62,6 +66,7 @@ impl MaxwellStep<'_> {
 /// Diagnostics of one evaluation.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct EvalDiagnostics {
+    /// Tongue nodes in contact with the shell (whole network, mirror images included).
     pub contacts: usize,
     /// Largest penetration of a tongue node into the shell (cm).
     pub max_penetration: f64,
@@ -372,6 +377,7 @@ impl ElementSet {
 /// The assembled-system view of a body: reduction, pattern and precomputed slots.
 #[derive(Debug, Clone)]
 pub struct System {
+    /// The body's reduced coordinates.
     pub dofs: DofMap,
     /// Pattern of the full tangent: tissue plus the muscle chains.
     pub pattern: Pattern,
@@ -396,6 +402,8 @@ pub struct System {
 }
 
 impl System {
+    /// Prepare the assembled system of `body` (reduction, patterns, symbolic factorisations);
+    /// evaluate it with the same body.
     pub fn new(body: &Body) -> System {
         let dofs = DofMap::new(body);
         let mut pairs = BTreeSet::new();

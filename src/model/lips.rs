@@ -94,7 +94,9 @@ pub struct LipTube {
 /// XRMB-like upper and lower lip pellet positions, **millimetres**, incisor frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LipPoints {
+    /// Upper lip pellet (x, y mm).
     pub ul_mm: [f64; 2],
+    /// Lower lip pellet (x, y mm).
     pub ll_mm: [f64; 2],
 }
 

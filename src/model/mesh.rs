@@ -16,18 +16,33 @@ use super::speaker::{AnchorSpec, FibreSpec, Speaker};
 use super::volume;
 use super::ModelError;
 
+/// A 3D vector in the model frame (x anterior, y up, z to the speaker's left; cm for
+/// positions).
 pub type V3 = Vector3<f64>;
+/// A 2D vector in a sagittal plane (x anterior, y up; cm for positions).
 pub type V2 = Vector2<f64>;
 
+/// Tongue node planes: 0 right, 1 midsagittal, 2 left.
 pub const PLANES: usize = 3;
+/// Rays of the tongue fan in each plane, 0 at the tip to 10 at the root.
 pub const RAYS: usize = 11;
+/// Nodes along each ray, ring 0 at the fan origin to ring 6 on the surface.
 pub const RINGS: usize = 7;
+/// Number of tongue nodes (231); they come first in the node numbering.
 pub const TONGUE_NODES: usize = PLANES * RAYS * RINGS;
+/// Number of hexahedral tongue meshes (120).
 pub const MESHES: usize = (PLANES - 1) * (RAYS - 1) * (RINGS - 1);
+/// Names of one side's jaw mass points in node order (`k` of [`jaw_node`]); the keys of
+/// the speaker's `jaw.points`.
 pub const JAW_POINTS: [&str; 4] = ["incisor", "symphysis", "gonion", "condyle"];
+/// Names of one side's hyoid mass points in node order (`k` of [`hyoid_node`]); the keys
+/// of the speaker's `hyoid.points`.
 pub const HYOID_POINTS: [&str; 4] = ["body_front", "body_back", "horn_front", "horn_tip"];
+/// Index of the first jaw node (right incisor): the 8 jaw nodes follow the tongue's.
 pub const JAW_BASE: usize = TONGUE_NODES;
+/// Index of the first hyoid node (right body_front): the 8 hyoid nodes follow the jaw's.
 pub const HYOID_BASE: usize = TONGUE_NODES + 8;
+/// Number of nodes of the network: tongue, jaw and hyoid (247).
 pub const NODES: usize = TONGUE_NODES + 16;
 
 /// Index of tongue node (plane, ray, ring).
@@ -46,19 +61,30 @@ pub const fn hyoid_node(side: usize, k: usize) -> usize {
 /// What kind of body a link belongs to (rigid links are stiff; used for reporting).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LinkKind {
+    /// A node pair of a tongue mesh (Table 1's values).
     Tissue,
+    /// A bony beam (jaw, hyoid, tongue inner ring to the symphysis):
+    /// [`params::RIGID_FACTOR`] tissue links.
     Rigid,
+    /// One of the speaker's tissue links (e.g. hyoid to tongue root):
+    /// [`params::CONNECTIVE_FACTOR`] tissue links.
     Connective,
 }
 
 /// A Voigt element (spring parallel to a dashpot) between two nodes.
 #[derive(Debug, Clone)]
 pub struct Link {
+    /// First end (node index).
     pub a: usize,
+    /// Second end (node index).
     pub b: usize,
+    /// Distance of the ends in the rest shape (cm).
     pub rest_length: f64,
+    /// Spring constant (dyne/cm).
     pub stiffness: f64,
+    /// Dashpot constant (dyne s/cm).
     pub viscosity: f64,
+    /// The body it belongs to.
     pub kind: LinkKind,
 }
 
@@ -67,11 +93,14 @@ pub struct Link {
 /// nodes; a skull point has no nodes.
 #[derive(Debug, Clone)]
 pub struct Anchor {
+    /// (node index, weight) pairs; empty for a fixed skull point.
     pub nodes: Vec<(usize, f64)>,
+    /// Constant part of the position (cm): the point itself for a skull point, zero otherwise.
     pub offset: V3,
 }
 
 impl Anchor {
+    /// Position at configuration `x` (cm).
     pub fn position(&self, x: &[V3]) -> V3 {
         let mut p = self.offset;
         for &(n, w) in &self.nodes {
@@ -84,9 +113,15 @@ impl Anchor {
 /// One muscle unit along a chain of anchors (Fig. 6 three-branch model).
 #[derive(Debug, Clone)]
 pub struct Fibre {
+    /// Index of its muscle in [`Body::muscles`] (MAP order); `usize::MAX` for a strap spring.
     pub muscle: usize,
+    /// Number of paper-sized force units: scales the passive spring k1 and the active force
+    /// (not the Maxwell branch, see [`params::maxwell_scale`]); for a strap spring, its stiffness
+    /// in tissue links.
     pub weight: f64,
+    /// The path's points, in order; its length is the sum of the smoothed segment lengths.
     pub anchors: Vec<Anchor>,
+    /// Length L0 in the rest shape (cm, smoothed as in [`Fibre::length`]).
     pub rest_length: f64,
 }
 
@@ -115,7 +150,9 @@ pub fn chain_length(points: impl IntoIterator<Item = V3>) -> f64 {
 /// Muscle metadata.
 #[derive(Debug, Clone)]
 pub struct Muscle {
+    /// Name, the key of its MAP entry (e.g. "GGp").
     pub name: String,
+    /// Functional group, as in [`crate::model::speaker::MuscleSpec::group`].
     pub group: String,
 }
 
@@ -123,24 +160,37 @@ pub struct Muscle {
 /// left of the direction of travel.
 #[derive(Debug, Clone)]
 pub struct Wall {
+    /// Vertices (x, y cm), from the upper incisor tip back and down towards the glottis.
     pub points: Vec<V2>,
 }
 
 /// The built network. Immutable during simulation.
 #[derive(Debug, Clone)]
 pub struct Body {
+    /// Rest position of every node (cm), numbered as in the module docs.
     pub rest: Vec<V3>,
+    /// Lumped mass of every node (g): an eighth of each adjoining mesh for a tongue node, an
+    /// eighth of the bone for a jaw or hyoid point.
     pub mass: Vec<f64>,
+    /// All Voigt links: tissue, bony and connective.
     pub links: Vec<Link>,
+    /// The tongue meshes as 8 nodes: (plane, ray, ring), (ray + 1), (ray + 1, ring + 1),
+    /// (ring + 1), then the same four in plane + 1.
     pub hexes: Vec<[usize; 8]>,
+    /// Rest volume of each mesh (cm³, positive).
     pub rest_volumes: Vec<f64>,
     /// +1 or -1 so that `orientation * hex_volume` is positive at rest.
     pub hex_orientation: Vec<f64>,
+    /// The muscles in MAP order.
     pub muscles: Vec<Muscle>,
+    /// Muscle units of all muscles, then the strap springs (see [`Fibre::muscle`]).
     pub fibres: Vec<Fibre>,
     /// Condyle nodes (right, left) and Eq. 10 coefficients.
     pub condyles: [usize; 2],
+    /// Eq. 10 cubic coefficient (1/cm²): the path is y = y0 + cubic dx³ + quadratic dx²,
+    /// dx = x - x0 from the rest condyle (x0, y0).
     pub condyle_cubic: f64,
+    /// Eq. 10 quadratic coefficient (1/cm).
     pub condyle_quadratic: f64,
     /// Contact walls for tongue planes 0, 1, 2.
     pub walls: [Wall; 3],
@@ -150,6 +200,7 @@ pub struct Body {
     pub named_nodes: BTreeMap<String, usize>,
     /// The lower molar point (MNM) as a jaw anchor (left side).
     pub molar: Anchor,
+    /// [`Speaker::fingerprint`] of the speaker it was built from (ties caches to the anatomy).
     pub speaker_fingerprint: u64,
     /// Agonist-antagonist muscle pairs (indices), never driven together by the controller.
     pub antagonists: Vec<[usize; 2]>,
@@ -649,7 +700,6 @@ impl Body {
         self.hex_orientation[j] * volume::hex_volume(&h.map(|n| x[n]))
     }
 
-    /// Condyle path height (Eq. 10) at horizontal position `x` for condyle `side`.
     /// Second derivative of the condyle path (Eq. 10) at `x`.
     pub fn condyle_path_curvature(&self, side: usize, x: f64) -> f64 {
         let dx = x - self.rest[self.condyles[side]].x;
@@ -661,6 +711,8 @@ impl Body {
         [jaw_node(0, 0), jaw_node(1, 0)]
     }
 
+    /// Condyle path height y (Eq. 10, cm) at horizontal position `x` (cm) for condyle `side`
+    /// (0 right, 1 left), and its slope dy/dx.
     pub fn condyle_path_y(&self, side: usize, x: f64) -> (f64, f64) {
         let r = self.rest[self.condyles[side]];
         let dx = x - r.x;

@@ -41,16 +41,39 @@ use std::sync::Arc;
 /// Errors of the model layer (bad speaker files, bad activations, bad parameters).
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
+    /// The speaker description cannot be read, parsed, validated or built into a network.
     #[error("invalid speaker description: {0}")]
     Speaker(String),
+    /// A setting, MAP or input shape is invalid (the message says which and why).
     #[error("invalid parameter: {0}")]
     Parameter(String),
+    /// A MAP names a muscle the model does not have.
     #[error("unknown muscle '{name}' (known: {known})")]
-    UnknownMuscle { name: String, known: String },
+    UnknownMuscle {
+        /// The name given.
+        name: String,
+        /// The model's muscle names, comma-separated.
+        known: String,
+    },
+    /// An activation is not a finite number in [0, 1].
     #[error("activation of {muscle} is {}, outside [0, 1]", crate::error::compact_number(*value))]
-    ActivationOutOfRange { muscle: String, value: f64 },
+    ActivationOutOfRange {
+        /// The muscle's name.
+        muscle: String,
+        /// The value given.
+        value: f64,
+    },
+    /// A solve met a non-finite force or update, or a step matrix that is not positive
+    /// definite.
     #[error("the simulation diverged at t = {time_s:.4} s ({reason})")]
-    Diverged { time_s: f64, reason: String },
+    Diverged {
+        /// Simulated time (s) at the start of the failed step; 0 for a static solve.
+        time_s: f64,
+        /// What failed.
+        reason: String,
+    },
+    /// Neither the exact nor the clipped static tangent is positive definite at the shape
+    /// (from [`sensitivity::EquilibriumSensitivity::factorise`]).
     #[error("the static tangent is not positive definite at this shape")]
     IndefiniteTangent,
 }
@@ -59,8 +82,11 @@ pub enum ModelError {
 /// share between threads (`Arc`); simulators and static solves own their mutable state.
 #[derive(Debug, Clone)]
 pub struct Model {
+    /// The mechanical network (nodes, links, muscle units, walls).
     pub body: Arc<Body>,
+    /// Reduced coordinates, sparsity patterns and symbolic factorisations of the body's equations.
     pub system: Arc<forces::System>,
+    /// [`Speaker::name`] of the speaker it was built from.
     pub speaker_name: String,
 }
 
@@ -73,6 +99,8 @@ pub const MODEL_REVISION: u32 = 2;
 pub type Map = Vec<f64>;
 
 impl Model {
+    /// Build the network of `speaker`; [`ModelError::Speaker`] if the description is invalid or
+    /// does not make a mesh.
     pub fn new(speaker: &Speaker) -> Result<Model, ModelError> {
         let body = Body::build(speaker)?;
         let system = forces::System::new(&body);
@@ -88,6 +116,7 @@ impl Model {
         Model::new(&Speaker::default_male()).expect("embedded default speaker builds")
     }
 
+    /// Names of the muscles in MAP order (entry i of a [`Map`] is muscle i).
     pub fn muscle_names(&self) -> Vec<String> {
         self.body.muscle_names()
     }
@@ -200,7 +229,8 @@ impl Model {
             .fold(0.0, f64::max)
     }
 
-    /// Total elastic energy of links, volume penalty and passive muscle springs (erg).
+    /// Elastic energy (erg) of the links and the volume penalty only: the muscle units'
+    /// passive springs, strap springs, contact and condyle penalties are not counted.
     pub fn elastic_energy(&self, x: &[V3]) -> f64 {
         let b = &self.body;
         let mut e = 0.0;

@@ -20,6 +20,7 @@ pub struct RigidGroup {
     /// Reduced node indices; the first `fit` are the bone's own points, from which its
     /// rotation is measured (the others, like the tongue's inner ring, follow it).
     pub members: Vec<usize>,
+    /// Number of leading [`RigidGroup::members`] that are the bone's own points.
     pub fit: usize,
 }
 
@@ -123,6 +124,9 @@ pub struct CondyleCorrection {
 }
 
 impl CondyleCorrection {
+    /// The correction for the condyles of `body`; `weight_total` is the penalty's weight
+    /// summed over the pair (2: both condyles). [`CondyleCorrection::refresh`] it after each
+    /// factorisation.
     pub fn new(body: &super::mesh::Body, dofs: &DofMap, weight_total: f64) -> CondyleCorrection {
         let node = dofs.target[body.condyles[0]].reduced;
         let side = if dofs.representative[node] == body.condyles[1] {

@@ -25,6 +25,7 @@ pub struct SensitivityWorkspace {
 }
 
 impl SensitivityWorkspace {
+    /// Buffers sized for `model`.
     pub fn new(model: &Model) -> Self {
         let sys = &model.system;
         let nf = model.body.fibres.len();

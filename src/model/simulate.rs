@@ -105,6 +105,7 @@ impl SimulatorSettings {
 /// What one step did.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct StepReport {
+    /// Newton iterations done.
     pub newton_iterations: usize,
     /// Largest Newton update of the last iteration (cm).
     pub last_update_cm: f64,
@@ -112,7 +113,9 @@ pub struct StepReport {
     pub newton_error_cm: f64,
     /// Whether that estimate met the tolerance within the iteration budget.
     pub converged: bool,
+    /// Tongue nodes in contact with the shell at the last iterate.
     pub contacts: usize,
+    /// Largest penetration of a tongue node into the shell at the last iterate (cm).
     pub max_penetration_cm: f64,
     /// Numeric factorisations done in this step (0 when the last one was reused).
     pub factorisations: usize,
@@ -134,6 +137,9 @@ fn maxwell_history<'a>(
 /// A running simulation: the state of the network and the solver workspace.
 pub struct Simulator {
     model: Model,
+    /// The settings, validated at construction and read at every step: do not change `step_s`
+    /// or `tangent` mid-run (the history assumes a constant step; the matrix is allocated on
+    /// the tangent's pattern).
     pub settings: SimulatorSettings,
     time: f64,
     /// Reduced positions at t, t - h, t - 2h.
@@ -292,6 +298,7 @@ impl Simulator {
         })
     }
 
+    /// Simulated time since the start (s).
     pub fn time(&self) -> f64 {
         self.time
     }

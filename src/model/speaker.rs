@@ -19,18 +19,28 @@ pub const DEFAULT_SPEAKER_JSON: &str = include_str!("default_speaker.json");
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Speaker {
+    /// Display name, copied into [`super::Model::speaker_name`].
     pub name: String,
+    /// Free-text notes (sources, conventions); not read by the model.
     #[serde(default)]
     pub notes: Vec<String>,
+    /// Tongue outlines and mesh layout.
     pub tongue: TongueSpec,
+    /// The hard shell the tongue contacts, and the glottis.
     pub walls: WallSpec,
+    /// The mandible.
     pub jaw: JawSpec,
+    /// The hyoid bone.
     pub hyoid: HyoidSpec,
+    /// Named skull points (x, y, z cm, left side) that muscles and springs attach to.
     pub fixed_points: BTreeMap<String, [f64; 3]>,
+    /// Connective-tissue links between mass points.
     #[serde(default)]
     pub tissue_links: Vec<TissueLinkSpec>,
+    /// Passive springs to fixed points (e.g. hyoid to thyroid).
     #[serde(default)]
     pub strap_springs: Vec<StrapSpringSpec>,
+    /// The muscles, in MAP order.
     pub muscles: Vec<MuscleSpec>,
     /// Agonist-antagonist pairs that are never strongly co-activated (control strategy).
     #[serde(default)]
@@ -66,6 +76,7 @@ pub struct TongueSpec {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WallSpec {
+    /// Free text; not read by the model.
     #[serde(default)]
     pub comment: String,
     /// Midsagittal wall contour (z = 0).
@@ -78,9 +89,11 @@ pub struct WallSpec {
     pub glottis: [f64; 2],
 }
 
+/// The mandible: mass, mass points, molar point and condyle path.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JawSpec {
+    /// Total mass (g), shared equally by its eight mass points.
     pub mass_g: f64,
     /// The four mass points per side: incisor, symphysis, gonion, condyle (x, y, z of the left one).
     pub points: BTreeMap<String, [f64; 3]>,
@@ -90,16 +103,22 @@ pub struct JawSpec {
     pub condyle_path: CondylePathSpec,
 }
 
+/// Coefficients of the condyle path (Eq. 10) through the rest condyle (x0, y0), see
+/// [`JawSpec::condyle_path`].
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CondylePathSpec {
+    /// Coefficient of (x - x0)³ (1/cm²).
     pub cubic: f64,
+    /// Coefficient of (x - x0)² (1/cm).
     pub quadratic: f64,
 }
 
+/// The hyoid bone: mass and mass points.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HyoidSpec {
+    /// Total mass (g), shared equally by its eight mass points.
     pub mass_g: f64,
     /// Two points per segment per side: body_front, body_back (body), horn_front, horn_tip.
     pub points: BTreeMap<String, [f64; 3]>,
@@ -121,20 +140,31 @@ pub enum AnchorSpec {
     Fixed(String),
 }
 
+/// A group of connective-tissue links, each [`super::params::CONNECTIVE_FACTOR`] tissue
+/// links stiff.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TissueLinkSpec {
+    /// Free text; not read by the model.
     #[serde(default)]
     pub comment: String,
+    /// "mid", "para" (both sides) or "all" (any other value also means all three planes).
     pub planes: String,
+    /// Pairs of mass points (tongue node, jaw or hyoid point) to link; in the midsagittal
+    /// plane a node is linked to the jaw or hyoid point of both sides.
     pub pairs: Vec<[AnchorSpec; 2]>,
 }
 
+/// A linear passive spring (it pulls and pushes) between two anchors, on both sides,
+/// [`super::params::CONNECTIVE_FACTOR`] tissue links stiff.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StrapSpringSpec {
+    /// Label; not read by the model.
     pub name: String,
+    /// One end.
     pub from: AnchorSpec,
+    /// The other end.
     pub to: AnchorSpec,
 }
 
@@ -142,10 +172,12 @@ pub struct StrapSpringSpec {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MuscleSpec {
+    /// Name, the key of its MAP entry (e.g. "GGp"); unique.
     pub name: String,
     /// "tongue", "jaw_opener", "jaw_closer", "passive" (elastic recoil only by default) or
     /// "lips" (no fibres: drives the kinematic lip tube of `model::lips`).
     pub group: String,
+    /// Its fibre families: empty for group "lips", at least one otherwise.
     pub fibres: Vec<FibreSpec>,
 }
 
@@ -159,12 +191,16 @@ pub struct FibreSpec {
     pub planes: String,
     /// Relative size of the unit: scales its maximum active force and passive stiffness.
     pub weight: f64,
+    /// Explicit path (at least 2 anchors), used when `path` is None.
     #[serde(default)]
     pub points: Vec<AnchorSpec>,
+    /// Generated path: "ray", "ray_segment" or "across" (see the type docs); None: `points`.
     #[serde(default)]
     pub path: Option<String>,
+    /// Rays (0 tip to 10 root) of a generated path.
     #[serde(default)]
     pub rays: Vec<usize>,
+    /// "ray_segment": [from, to] rings; "across": the rings at which the units cross.
     #[serde(default)]
     pub rings: Vec<usize>,
 }

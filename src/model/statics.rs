@@ -61,6 +61,7 @@ impl Default for StaticSettings {
 /// How a static solve ended (not an input error).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StaticStatus {
+    /// Both the update and the scaled residual met their tolerances.
     Converged,
     /// Stopped at the iteration limit; the shape is the last iterate.
     MaxIterations,
@@ -74,14 +75,18 @@ pub enum StaticStatus {
 /// A static equilibrium.
 #[derive(Debug, Clone)]
 pub struct StaticSolution {
+    /// How the solve ended.
     pub status: StaticStatus,
+    /// Position of every node (cm), symmetric; the last iterate unless converged.
     pub positions: Vec<V3>,
+    /// Newton iterations done.
     pub iterations: usize,
     /// Euclidean norm of the residual force at the end (dyne).
     pub residual: f64,
     /// Largest residual force of a reduced coordinate divided by its stiffness (cm), the
     /// quantity [`StaticSettings::residual_tolerance_cm`] bounds.
     pub scaled_residual_cm: f64,
+    /// Tongue nodes in contact with the shell at the returned shape.
     pub contacts: usize,
 }
 

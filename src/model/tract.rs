@@ -175,7 +175,9 @@ impl TractSettings {
 /// One cylindrical section: length along the centreline (cm, > 0), area (cm², >= 0; 0 = closed).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TractSection {
+    /// Length along the centreline (cm, > 0).
     pub length_cm: f64,
+    /// Area (cm², >= 0; 0 = closed).
     pub area_cm2: f64,
 }
 
@@ -184,6 +186,7 @@ pub struct TractSection {
 pub struct TractBranch {
     /// Where it opens, as a distance from the glottis along the main tract (cm).
     pub position_cm: f64,
+    /// Sections from the opening (first) to the closed end (last).
     pub sections: Vec<TractSection>,
 }
 
@@ -216,6 +219,7 @@ pub struct TractShape {
     pub n_grid_sections: usize,
     /// Region of each section (same length as `sections`).
     pub regions: Vec<GridRegion>,
+    /// The lip tube, with the jaw stopped at occlusion (see [`TractShape::teeth_clenched`]).
     pub lips: LipTube,
     /// Some section has area exactly 0.
     pub closure: bool,
@@ -228,6 +232,7 @@ pub struct TractShape {
     pub teeth_clenched: bool,
     /// Smallest section area (cm²) and its index.
     pub min_area_cm2: f64,
+    /// Index of that section in `sections` (0-based, glottis first; the first one if tied).
     pub min_area_index: usize,
     /// (Line, plane) pairs that met no lower contour within 4 cm of the wall (they keep the
     /// previous line's gap); 0 for sensible shapes.
@@ -535,6 +540,7 @@ impl TractGrid {
         })
     }
 
+    /// The settings the grid was laid with.
     pub fn settings(&self) -> &TractSettings {
         &self.settings
     }
