@@ -15,7 +15,8 @@
 //! Spacing [`TractSettings::spacing_cm`] (0.4 cm) between pharynx lines, between front lines
 //! and (at a reference radius: the wall distance minus 0.6 cm) between radial lines.
 //!
-//! Each line is intersected, **in each tongue plane** (z = -d, 0, +d with d the speaker's `tongue.para_offset`, 1 cm by default), with
+//! Each line is intersected, **in each tongue plane** (z = -d, 0, +d with d the speaker's
+//! `tongue.para_offset`, 1 cm by default), with
 //! * the **wall** polyline of that plane (`body.walls[p]`, fixed, so these intersections are
 //!   precomputed): the nearest crossing in the line's direction;
 //! * the **lower contour** of that plane, rebuilt per call: glottis, laryngeal front wall,
