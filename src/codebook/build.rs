@@ -53,7 +53,9 @@ pub const DEFAULT_CHUNK_SIZE: usize = 256;
 /// One shard of a build: `index` of `count` (0-based).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Shard {
+    /// This shard, `0..count`.
     pub index: u32,
+    /// Number of shards the build is cut into (at least 1).
     pub count: u32,
 }
 
@@ -118,6 +120,8 @@ pub struct BuildOptions {
 }
 
 impl BuildOptions {
+    /// Options for a whole (unsharded) build of `n_entries` entries from `seed`: no resume, no
+    /// progress bar, [`DEFAULT_CHUNK_SIZE`].
     pub fn new(seed: u64, n_entries: u64) -> Self {
         BuildOptions {
             seed,
@@ -134,19 +138,26 @@ impl BuildOptions {
 /// What a build did.
 #[derive(Debug, Clone, Serialize)]
 pub struct BuildReport {
+    /// The file written.
     pub out: PathBuf,
-    /// Entry range written to `out`.
+    /// Entry range written to `out`: first entry (inclusive).
     pub entry_start: u64,
+    /// End of the entry range written to `out` (exclusive).
     pub entry_end: u64,
+    /// Chunks of this shard's range.
     pub chunks_total: usize,
+    /// Chunks computed in this run.
     pub chunks_computed: usize,
+    /// Chunks taken from a resumed journal instead of being computed.
     pub chunks_reused: usize,
     /// Records of a resumed journal given up and recomputed: damaged (checksum) or incomplete
     /// (a write cut short by the interruption).
     pub journal_records_discarded: usize,
+    /// Entries computed in this run (reused chunks not counted).
     pub entries_computed: u64,
     /// Entries of the file without an invalid flag.
     pub valid_entries: u64,
+    /// Wall time of this run, s.
     pub elapsed_s: f64,
     /// Computed entries per second of wall time in this run.
     pub entries_per_s: f64,

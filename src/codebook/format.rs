@@ -45,15 +45,19 @@ pub struct CodebookHeader {
     pub fingerprint: u64,
     /// Hash of the sampling specification ([`super::SamplingSpec::hash`]).
     pub spec_hash: u64,
+    /// Seed of the sampling randomisation ([`super::BuildOptions::seed`]).
     pub seed: u64,
     /// N of the whole build (all shards).
     pub total_entries: u64,
     /// Shard `(index, count)`; `(0, 1)` for an unsharded or merged file.
     pub shard_index: u32,
+    /// Number of shards of the build; see `shard_index`.
     pub shard_count: u32,
     /// Entries `entry_start..entry_end` of the build are stored in this file.
     pub entry_start: u64,
+    /// End of the stored entries (exclusive); see `entry_start`.
     pub entry_end: u64,
+    /// Names and sizes of every entry record.
     pub layout: EntryLayout,
 }
 
@@ -302,8 +306,8 @@ fn check_size(
     Ok(())
 }
 
-/// Verify a file without loading it (streaming checksum): returns its header and header
-/// length. Used by merge and info.
+/// Verify a file without loading it (streaming checksum): returns its header, header
+/// length and file length (bytes). Used by merge and info.
 pub fn verify_file(path: &Path) -> Result<(CodebookHeader, usize, u64), CodebookError> {
     let io_err = |e| CodebookError::Io(crate::io::IoError::read(path, e));
     let mut f = std::fs::File::open(path).map_err(io_err)?;
@@ -386,6 +390,7 @@ pub fn encode_record(layout: &EntryLayout, map: &[f64], d: &EntryData, out: &mut
 /// A codebook loaded in memory.
 #[derive(Debug, Clone)]
 pub struct Codebook {
+    /// The file's header (fingerprint, build, shard range, layout).
     pub header: CodebookHeader,
     /// Source file, if read from one.
     pub path: Option<PathBuf>,
@@ -399,9 +404,11 @@ pub struct Codebook {
 pub struct EntryView<'a> {
     /// Global entry index in the build (`entry_start + local index`).
     pub index: u64,
+    /// Activations in [0, 1], one per muscle in layout order.
     pub map: &'a [f32],
     /// cm², glottis to lips.
     pub areas: &'a [f32],
+    /// Total vocal-tract length, cm.
     pub length_cm: f32,
     /// F1-F4, Hz.
     pub formants: &'a [f32],
@@ -409,6 +416,7 @@ pub struct EntryView<'a> {
     pub bandwidths: &'a [f32],
     /// Points as x0, y0, x1, y1, ... in mm, layout order.
     pub points_mm: &'a [f32],
+    /// Validity flags of the entry.
     pub flags: Flags,
 }
 
@@ -578,9 +586,11 @@ impl Codebook {
     pub fn len(&self) -> usize {
         self.flags.len()
     }
+    /// True when the codebook holds no entries.
     pub fn is_empty(&self) -> bool {
         self.flags.is_empty()
     }
+    /// Names and sizes of the entries (from the header).
     pub fn layout(&self) -> &EntryLayout {
         &self.header.layout
     }

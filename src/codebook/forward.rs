@@ -77,6 +77,8 @@ const MODEL_POINTS: [&str; 7] = [
 pub const PASSIVE_MUSCLES: [&str; 4] = ["MAS", "SH", "STH", "SP"];
 /// Jaw closers, sampled in [0, [`JAW_CLOSER_MAX`]].
 pub const JAW_CLOSERS: [&str; 4] = ["TEa", "TEp", "MP", "LPs"];
+/// Upper bound of the jaw closers' activation range in the default sampling: below 1, so
+/// fewer entries clench the teeth.
 pub const JAW_CLOSER_MAX: f64 = 0.8;
 
 /// Vowel-like centre MAPs of the default sampling: (label, (muscle, activation) pairs).
@@ -215,6 +217,8 @@ pub const CENTRE_RADIUS: f64 = 0.3;
 /// The real model as a codebook [`ForwardModel`].
 #[derive(Debug, Clone)]
 pub struct ModelForward {
+    /// The articulatory model run for every entry. The fingerprint is computed when the
+    /// `ModelForward` is made, so a model changed afterwards is not reflected in it.
     pub model: Model,
     grid: TractGrid,
     tract_settings: TractSettings,

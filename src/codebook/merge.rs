@@ -10,8 +10,11 @@ use std::path::{Path, PathBuf};
 /// What a merge did.
 #[derive(Debug, Clone, Serialize)]
 pub struct MergeReport {
+    /// The merged file written.
     pub out: PathBuf,
+    /// Number of part files merged.
     pub parts: usize,
+    /// Entries of the merged file (N of the build).
     pub entries: u64,
 }
 
@@ -188,36 +191,58 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<MergeReport, CodebookError
 /// Counts of flag bits over a codebook.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct FlagCounts {
+    /// Entries with [`Flags::CLOSURE`].
     pub closure: u64,
+    /// Entries with [`Flags::CONTACT`] (still valid).
     pub contact: u64,
+    /// Entries with [`Flags::NON_CONVERGENCE`].
     pub non_convergence: u64,
+    /// Entries with [`Flags::NON_FINITE`].
     pub non_finite: u64,
 }
 
 /// A description of a codebook file (`vtinv codebook info`).
 #[derive(Debug, Clone, Serialize)]
 pub struct CodebookInfo {
+    /// The file described.
     pub path: PathBuf,
+    /// File size, bytes.
     pub size_bytes: u64,
+    /// Format version of the file ([`super::format::FORMAT_VERSION`]: only that one is read).
     pub format_version: u32,
-    /// Hex, `0x...` (JSON numbers lose precision above 2^53).
+    /// Model + speaker fingerprint. Hex, `0x...` (JSON numbers lose precision above 2^53).
     pub fingerprint: String,
+    /// Hash of the sampling specification, hex `0x...` like `fingerprint`.
     pub spec_hash: String,
+    /// Seed of the sampling randomisation.
     pub seed: u64,
+    /// Entries N of the whole build (all shards).
     pub total_entries: u64,
+    /// `[index, count]` of the shard (0-based index); `[0, 1]` for a whole codebook.
     pub shard: [u32; 2],
+    /// Entries `[start, end)` of the build stored in the file.
     pub entry_range: [u64; 2],
+    /// Entries stored in the file.
     pub entries: u64,
+    /// Muscle names, in MAP order.
     pub muscle_names: Vec<String>,
+    /// Names of the stored points.
     pub point_names: Vec<String>,
+    /// Area-function sections per entry.
     pub n_sections: usize,
+    /// Bytes of one entry record.
     pub record_bytes: usize,
+    /// Entries without an invalid flag ([`Flags::is_valid`]).
     pub valid_entries: u64,
+    /// `valid_entries / entries` (0 for an empty file).
     pub valid_fraction: f64,
+    /// How many entries carry each flag.
     pub flag_counts: FlagCounts,
-    /// `[min, max]` over valid entries, Hz; `None` when there is no valid entry.
+    /// F1 `[min, max]` over valid entries, Hz; `None` when there is no valid entry.
     pub f1_range_hz: Option<[f64; 2]>,
+    /// F2 `[min, max]` over valid entries, Hz; `None` when there is no valid entry.
     pub f2_range_hz: Option<[f64; 2]>,
+    /// F3 `[min, max]` over valid entries, Hz; `None` when there is no valid entry.
     pub f3_range_hz: Option<[f64; 2]>,
     /// Vocal-tract length `[min, max]` over valid entries, cm.
     pub length_range_cm: Option<[f64; 2]>,
@@ -285,16 +310,22 @@ pub fn info(path: &Path) -> Result<CodebookInfo, CodebookError> {
 /// How well a codebook covers one formant target (e.g. a vowel mean).
 #[derive(Debug, Clone, Serialize)]
 pub struct TargetCoverage {
+    /// Name of the target, as given to [`target_coverage`].
     pub name: String,
+    /// Target F1, Hz.
     pub f1_hz: f64,
+    /// Target F2, Hz.
     pub f2_hz: f64,
     /// Local index of the valid entry with the smallest `max(|ΔF1|/F1, |ΔF2|/F2)`; `None` if
     /// the codebook has no valid entry.
     pub best_entry: Option<usize>,
+    /// F1 of that entry, Hz (NaN without one).
     pub entry_f1_hz: f64,
+    /// F2 of that entry, Hz (NaN without one).
     pub entry_f2_hz: f64,
-    /// Relative errors of that entry, percent.
+    /// Relative errors of that entry, percent: `|ΔF1|/F1` (infinite without an entry).
     pub f1_error_pct: f64,
+    /// `|ΔF2|/F2` of that entry, percent (infinite without an entry).
     pub f2_error_pct: f64,
 }
 

@@ -53,37 +53,56 @@ pub enum CodebookError {
     Format(String),
     /// The file does not start with the codebook magic bytes.
     #[error("{path}: not a vtinv codebook (wrong magic bytes)")]
-    BadMagic { path: PathBuf },
+    BadMagic {
+        /// The file read.
+        path: PathBuf,
+    },
     /// The file was written by another (older or newer) version of the format.
     #[error(
         "{path}: codebook format version {found} is not supported (this vtinv reads version \
          {supported}); rebuild the codebook with this vtinv"
     )]
     UnsupportedVersion {
+        /// The file read.
         path: PathBuf,
+        /// Format version stored in the file.
         found: u32,
+        /// The version this vtinv reads ([`format::FORMAT_VERSION`]).
         supported: u32,
     },
     /// The file ends before the size its header declares.
     #[error("{path}: truncated codebook: {actual} bytes, expected {expected} ({what})")]
     Truncated {
+        /// The file read.
         path: PathBuf,
+        /// Bytes the file needs at least to hold the part named by `what`.
         expected: u64,
+        /// Bytes the file has.
         actual: u64,
+        /// The part cut short: `"file header"`, `"header"` or `"entry records"`.
         what: &'static str,
     },
     /// The file is longer than its header declares.
     #[error("{path}: {extra} unexpected trailing bytes after the codebook")]
-    TrailingBytes { path: PathBuf, extra: u64 },
+    TrailingBytes {
+        /// The file read.
+        path: PathBuf,
+        /// Bytes beyond the declared size.
+        extra: u64,
+    },
     /// A checksum does not match: the file was corrupted after it was written.
     #[error(
         "{path}: corrupted codebook: {part} checksum mismatch (stored {stored:#010x}, \
          computed {computed:#010x})"
     )]
     Corrupt {
+        /// The file read.
         path: PathBuf,
+        /// Which checksum failed: `"header"` or `"file"`.
         part: &'static str,
+        /// CRC32 stored in the file.
         stored: u32,
+        /// CRC32 of the bytes read.
         computed: u32,
     },
     /// The codebook was built with another model or speaker.
@@ -92,8 +111,11 @@ pub enum CodebookError {
          model/speaker is {expected:#018x}; rebuild it"
     )]
     FingerprintMismatch {
+        /// The file read.
         path: PathBuf,
+        /// Fingerprint stored in the codebook.
         found: u64,
+        /// Fingerprint of the current model and speaker ([`ForwardModel::fingerprint`]).
         expected: u64,
     },
     /// A shard of a build where a whole codebook is needed (inversion).
@@ -102,56 +124,89 @@ pub enum CodebookError {
          {total}); merge the shards first (vtinv codebook merge PARTS... --out FILE)"
     )]
     Shard {
+        /// The file read.
         path: PathBuf,
+        /// Shard index (0-based).
         index: u32,
+        /// Number of shards of the build.
         count: u32,
+        /// First entry stored (inclusive).
         start: u64,
+        /// End of the entries stored (exclusive).
         end: u64,
+        /// Entries N of the whole build.
         total: u64,
     },
     /// Parts given to [`merge()`] do not come from the same build.
     #[error("cannot merge {path}: {field} differs from {first}: {found} vs {expected}")]
     MergeMismatch {
+        /// The part that differs.
         path: PathBuf,
+        /// The first part given, which the others are compared to.
         first: PathBuf,
+        /// What differs (e.g. `"seed"`, `"entry layout"`).
         field: &'static str,
+        /// The value in `path`.
         found: String,
+        /// The value in `first`.
         expected: String,
     },
     /// Shards missing from a merge.
     #[error("cannot merge: missing shard(s) {missing:?} of {count} (entries {gaps})")]
     MissingShards {
+        /// Missing shard indices (0-based); empty when the parts have different shard counts.
         missing: Vec<u32>,
+        /// Shard count of the first part.
         count: u32,
+        /// The uncovered entry ranges, as text (`a..b, c..d`, end exclusive).
         gaps: String,
     },
     /// Shards given twice to a merge.
     #[error("cannot merge: duplicated shard(s) {duplicated:?} ({detail})")]
     DuplicateShards {
+        /// Shard indices given more than once.
         duplicated: Vec<u32>,
+        /// Which files hold them, as text.
         detail: String,
     },
     /// Shards of a merge whose entry ranges overlap (e.g. from different shard counts).
     #[error("cannot merge: overlapping shards: {detail}")]
-    OverlappingShards { detail: String },
+    OverlappingShards {
+        /// The overlapping files and their entry ranges, as text.
+        detail: String,
+    },
     /// A journal (`OUT.partial`) exists but belongs to another build.
     #[error(
         "{path}: cannot resume from this journal: {reason}; delete it or build without \
          --resume"
     )]
-    JournalMismatch { path: PathBuf, reason: String },
+    JournalMismatch {
+        /// The journal file.
+        path: PathBuf,
+        /// What differs from the current build.
+        reason: String,
+    },
     /// The sampling specification or build options are inconsistent.
     #[error("invalid codebook specification: {0}")]
     Spec(String),
     /// The forward model returned data that does not fit its own layout.
     #[error("forward model output for entry {entry} does not fit the layout: {reason}")]
-    ModelOutput { entry: u64, reason: String },
+    ModelOutput {
+        /// Global entry index in the build.
+        entry: u64,
+        /// What does not fit.
+        reason: String,
+    },
     /// The build stopped early on request (test hook `stop_after_chunks`); the journal is kept.
     #[error("build interrupted after {chunks_done} chunk(s); resume to finish")]
-    Interrupted { chunks_done: usize },
+    Interrupted {
+        /// Chunks computed and journalled in this run.
+        chunks_done: usize,
+    },
     /// Building a rayon thread pool failed.
     #[error("thread pool: {0}")]
     ThreadPool(String),
+    /// Reading or writing a file failed.
     #[error(transparent)]
     Io(#[from] crate::io::IoError),
 }
@@ -214,6 +269,7 @@ impl Flags {
     /// Bits that make an entry invalid for search.
     pub const INVALID_MASK: u32 = Self::CLOSURE | Self::NON_CONVERGENCE | Self::NON_FINITE;
 
+    /// True when any bit of `bit` (one of the constants above, or several or-ed) is set.
     pub fn contains(self, bit: u32) -> bool {
         self.0 & bit != 0
     }
@@ -236,6 +292,7 @@ pub struct EntryData {
     pub bandwidths: [f64; N_FORMANTS],
     /// Points in mm, incisor frame, in `layout.point_names` order.
     pub points_mm: Vec<[f64; 2]>,
+    /// What went wrong or was noticed; the build adds [`Flags::NON_FINITE`] itself.
     pub flags: Flags,
 }
 

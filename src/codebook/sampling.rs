@@ -122,6 +122,7 @@ pub struct SplitMix64 {
 }
 
 impl SplitMix64 {
+    /// A generator whose sequence is fixed by `seed`.
     pub fn new(seed: u64) -> Self {
         SplitMix64 { state: seed }
     }
@@ -129,6 +130,7 @@ impl SplitMix64 {
     pub fn keyed(seed: u64, stream: u64, index: u64) -> Self {
         SplitMix64::new(mix64(seed ^ mix64(stream ^ mix64(index))))
     }
+    /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
         self.state = self.state.wrapping_add(0x9e37_79b9_7f4a_7c15);
         let mut z = self.state;

@@ -34,6 +34,7 @@ pub enum FormantScale {
 /// The normalised formant space used for search.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FormantSpace {
+    /// Frequency scale of each axis (Bark by default).
     pub scale: FormantScale,
     /// Weights of F1, F2, F3.
     pub weights: [f64; 3],
@@ -197,6 +198,7 @@ impl<const D: usize> KdTree<D> {
     pub fn len(&self) -> usize {
         self.items.len()
     }
+    /// True when the tree holds no points.
     pub fn is_empty(&self) -> bool {
         self.items.is_empty()
     }
@@ -287,6 +289,7 @@ impl<const D: usize> KdTree<D> {
 /// k-NN over the valid entries of a codebook in a [`FormantSpace`].
 #[derive(Debug, Clone)]
 pub struct FormantIndex {
+    /// The space the entries were mapped into; queries are mapped the same way.
     pub space: FormantSpace,
     tree: KdTree<3>,
     /// Tree point index -> codebook entry (local index).
@@ -342,6 +345,7 @@ impl FormantIndex {
     pub fn entry_indices(&self) -> &[usize] {
         &self.entries
     }
+    /// True when no entry is indexed.
     pub fn is_empty(&self) -> bool {
         self.tree.is_empty()
     }

@@ -56,8 +56,11 @@ use crate::model::{Model, ModelError, Simulator, SimulatorSettings, V3};
 /// Errors of the control layer.
 #[derive(Debug, thiserror::Error)]
 pub enum ControlError {
+    /// The target sequence is unusable: bad TOML, times, phones or values, a warm start or
+    /// feed-forward pattern of the wrong size, or a run longer than [`MAX_RUN_STEPS`].
     #[error("invalid target sequence: {0}")]
     Sequence(String),
+    /// The model, its simulator or a static solve failed.
     #[error(transparent)]
     Model(#[from] ModelError),
 }
@@ -137,6 +140,7 @@ impl Default for ControllerSettings {
 /// The state of the stepwise controller.
 #[derive(Debug, Clone)]
 pub struct Controller {
+    /// Gains, time constants and hold settings; read at every step.
     pub settings: ControllerSettings,
     /// Integral shift of each control point's aim (cm).
     integral: Vec<[f64; 2]>,
@@ -149,6 +153,7 @@ pub struct Controller {
 }
 
 impl Controller {
+    /// A controller for `n_muscles` muscles, all activations starting at 0, with no hold.
     pub fn new(n_muscles: usize, settings: ControllerSettings) -> Controller {
         Controller {
             settings,
@@ -330,8 +335,12 @@ impl Controller {
 /// One frame of an articulation run.
 #[derive(Debug, Clone)]
 pub struct ArticulationFrame {
+    /// Time of the frame from the start of the run, s.
     pub time_s: f64,
+    /// Positions of every model node (cm, incisor frame), in the model's node order.
     pub positions: Vec<V3>,
+    /// Activation of each muscle in [0, 1] (model muscle order) over the step that ended at
+    /// `time_s`; all 0 in the frame at time 0.
     pub activations: Vec<f64>,
     /// Current target of each control point (cm), if any.
     pub targets: Vec<Option<[f64; 2]>>,

@@ -21,10 +21,13 @@ use crate::model::Speaker;
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PhoneTarget {
+    /// Target of [`ControlPoint::TongueTip`], `[x, y]` cm.
     #[serde(default)]
     pub tongue_tip: Option<[f64; 2]>,
+    /// Target of [`ControlPoint::TongueDorsum`], `[x, y]` cm.
     #[serde(default)]
     pub tongue_dorsum: Option<[f64; 2]>,
+    /// Target of [`ControlPoint::Jaw`] (the lower incisor), `[x, y]` cm.
     #[serde(default)]
     pub jaw: Option<[f64; 2]>,
     /// Lip rounding: the activation of the lip muscle OO (0 = spread, 1 = fully rounded).
@@ -33,6 +36,7 @@ pub struct PhoneTarget {
 }
 
 impl PhoneTarget {
+    /// The target of control point `c` (cm), `None` if it is not driven.
     pub fn get(&self, c: ControlPoint) -> Option<[f64; 2]> {
         match c {
             ControlPoint::TongueTip => self.tongue_tip,
@@ -45,8 +49,12 @@ impl PhoneTarget {
 /// One timed target.
 #[derive(Debug, Clone, Serialize)]
 pub struct TimedTarget {
+    /// When the target is switched on, s from the start of the sequence.
     pub time_s: f64,
+    /// A name for reports: the phone from TOML (`point` for coordinates only); the
+    /// inversion's sequences use `frame K`.
     pub label: String,
+    /// The control-point targets and lip rounding in force from `time_s`.
     pub target: PhoneTarget,
     /// An explicit feed-forward (hold) activation per muscle of the model, for a target
     /// whose muscle pattern is already known (the inversion's static MAP at the target
@@ -66,7 +74,9 @@ pub struct TimedTarget {
 /// A validated target sequence.
 #[derive(Debug, Clone, Serialize)]
 pub struct TargetSequence {
+    /// The targets, times strictly increasing.
     pub targets: Vec<TimedTarget>,
+    /// How long the last target is held after its time, s.
     pub hold_s: f64,
 }
 

@@ -12,19 +12,23 @@ use crate::model::{static_equilibrium, Model, ModelError, StaticSettings, V3};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ControlPoint {
+    /// The tongue tip (model point `tongue_tip`, XRMB T1).
     TongueTip,
+    /// The tongue dorsum (model point `tongue_dorsum`, XRMB T3).
     TongueDorsum,
     /// The lower incisor (MNI).
     Jaw,
 }
 
 impl ControlPoint {
+    /// Every control point, in the order of [`MuscleWorkspace::for_model`]'s workspace.
     pub const ALL: [ControlPoint; 3] = [
         ControlPoint::TongueTip,
         ControlPoint::TongueDorsum,
         ControlPoint::Jaw,
     ];
 
+    /// The snake_case name (`tongue_tip`, `tongue_dorsum`, `jaw`), the same as its serde form.
     pub fn name(self) -> &'static str {
         match self {
             ControlPoint::TongueTip => "tongue_tip",
@@ -33,6 +37,7 @@ impl ControlPoint {
         }
     }
 
+    /// The control point of a [`ControlPoint::name`]; `None` for any other string.
     pub fn from_name(name: &str) -> Option<ControlPoint> {
         ControlPoint::ALL.into_iter().find(|c| c.name() == name)
     }
@@ -76,9 +81,14 @@ pub const WORKSPACE_PROBE_ACTIVATION: f64 = 0.5;
 /// serve c).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct MuscleWorkspace {
+    /// The [`MuscleWorkspace::key_of`] of the model it was computed for.
     pub key: u64,
+    /// The control points, in the order of the first index of `vectors` and `coupling`.
     pub points: Vec<ControlPoint>,
+    /// Muscle names in model order, the second index of `vectors` and `coupling`.
     pub muscles: Vec<String>,
+    /// `vectors[c][i]`: displacement `[dx, dy]` (cm) of point c per unit activation of muscle
+    /// i, zero unless i serves c ([`ControlPoint::muscles`]).
     pub vectors: Vec<Vec<[f64; 2]>>,
     /// `coupling[c][i]`: the same secant displacement of point c for every muscle i that
     /// serves any point (a jaw muscle also carries the tongue); the hold solver needs it to
