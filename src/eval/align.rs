@@ -38,6 +38,7 @@ use serde::{Deserialize, Serialize};
 /// A 2-D similarity transform `p ↦ scale·R(rotation)·p + translation` (cm).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Similarity {
+    /// Scale factor (> 0 when fitted; for a palate alignment: recorded speaker's size / model's).
     pub scale: f64,
     /// Counter-clockwise rotation, radians.
     pub rotation_rad: f64,
@@ -52,6 +53,7 @@ impl Default for Similarity {
 }
 
 impl Similarity {
+    /// Scale 1, no rotation, no translation (also the [`Default`]).
     pub fn identity() -> Self {
         Similarity {
             scale: 1.0,
@@ -59,6 +61,7 @@ impl Similarity {
             translation: [0.0, 0.0],
         }
     }
+    /// `rotation_rad` in degrees (counter-clockwise, not wrapped).
     pub fn rotation_deg(&self) -> f64 {
         self.rotation_rad.to_degrees()
     }
@@ -249,8 +252,12 @@ pub struct Alignment {
     pub rms_residual_mm: f64,
     /// Largest such distance, mm.
     pub max_residual_mm: f64,
+    /// ICP iterations run (0 with `max_iterations` 0: arc-length fit only).
     pub iterations: usize,
+    /// The ICP moved less than `tolerance_cm` before the iteration limit (always `true` with
+    /// `max_iterations` 0); `false` means the limit stopped it.
     pub converged: bool,
+    /// `PHA.DAT` points took part in the fit.
     pub used_pharynx: bool,
 }
 
@@ -418,12 +425,14 @@ pub struct Affine {
 }
 
 impl Affine {
+    /// The identity map (unit matrix, zero offset).
     pub fn identity() -> Self {
         Affine {
             a: [[1.0, 0.0], [0.0, 1.0]],
             b: [0.0, 0.0],
         }
     }
+    /// Apply to one point (cm).
     pub fn apply(&self, p: Point) -> Point {
         [
             self.a[0][0] * p[0] + self.a[0][1] * p[1] + self.b[0],

@@ -26,6 +26,7 @@ pub struct CrossValidatedScore {
     pub calibration_points: usize,
     /// The map `p ↦ A·p + b` (A row-major, b in mm), estimate (recorded frame) → measured.
     pub a: [[f64; 2]; 2],
+    /// The offset `b` (x, y), mm.
     pub b_mm: [f64; 2],
     /// Scores of this task with its tongue pellets corrected.
     pub scores: ScoreReport,
@@ -35,8 +36,13 @@ pub struct CrossValidatedScore {
 /// alignment, cm) and the measured pellets.
 #[derive(Debug, Clone, Copy)]
 pub struct FolderTaskData<'a> {
+    /// Task name (e.g. `tp001`), named in errors.
     pub task: &'a str,
+    /// Estimated tracks in the recorded frame, cm (as [`Evaluation::aligned`]).
+    ///
+    /// [`Evaluation::aligned`]: super::run::Evaluation::aligned
     pub aligned: &'a [PelletTrack],
+    /// The task's measured `.txy` (cm, s).
     pub measured: &'a Txy,
 }
 

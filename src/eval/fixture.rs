@@ -53,8 +53,11 @@ impl Default for FixtureOptions {
 /// Files written by [`write_fixture`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FixturePaths {
+    /// `DIR/NAME.txy`.
     pub txy: PathBuf,
+    /// `DIR/PAL.DAT`.
     pub pal: PathBuf,
+    /// `DIR/PHA.DAT`; `None` when no pharynx points were given (no file written).
     pub pha: Option<PathBuf>,
 }
 

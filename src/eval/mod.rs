@@ -57,29 +57,46 @@ pub enum EvalError {
     Xrmb(String),
     /// The file has no data lines.
     #[error("{path}: empty file, no {what}")]
-    Empty { path: PathBuf, what: &'static str },
+    Empty {
+        /// The file (as named to the reader).
+        path: PathBuf,
+        /// What it should have held: "frames", "palate points" or "pharyngeal wall points".
+        what: &'static str,
+    },
     /// A line with the wrong number of columns.
     #[error("{path}:{line}: expected {expected} columns, found {found}")]
     ColumnCount {
+        /// The file (as named to the reader).
         path: PathBuf,
+        /// Line number, 1-based.
         line: usize,
+        /// Columns a `.txy` line has (17).
         expected: usize,
+        /// Whitespace-separated values on the line.
         found: usize,
     },
     /// A value that is not an integer.
     #[error("{path}:{line}: column {column}: {value:?} is not an integer")]
     NotANumber {
+        /// The file (as named to the reader).
         path: PathBuf,
+        /// Line number, 1-based.
         line: usize,
+        /// Column on the line, 1-based (in a `.txy`, column 1 is the time).
         column: usize,
+        /// The value as written.
         value: String,
     },
     /// An integer beyond the 64-bit range.
     #[error("{path}:{line}: column {column}: {value} is out of range (beyond 64-bit integers)")]
     IntegerOutOfRange {
+        /// The file (as named to the reader).
         path: PathBuf,
+        /// Line number, 1-based.
         line: usize,
+        /// Column on the line, 1-based (in a `.txy`, column 1 is the time).
         column: usize,
+        /// The value as written.
         value: String,
     },
     /// A coordinate no pellet can have (1 m or more from the incisor), other than the missing
@@ -89,9 +106,13 @@ pub enum EvalError {
          um; 1000000 marks missing data in a .txy)"
     )]
     CoordinateRange {
+        /// The file (as named to the reader).
         path: PathBuf,
+        /// Line number, 1-based.
         line: usize,
+        /// Column on the line, 1-based (in a `.txy`, column 1 is the time).
         column: usize,
+        /// The coordinate, µm.
         value: i64,
     },
     /// Frame times that do not increase.
@@ -99,33 +120,56 @@ pub enum EvalError {
         "{path}:{line}: frame time {time_us} us does not increase (previous {previous_us} us)"
     )]
     TimeNotIncreasing {
+        /// The file (as named to the reader).
         path: PathBuf,
+        /// Line number, 1-based.
         line: usize,
+        /// Frame time of this line, µs.
         time_us: i64,
+        /// Frame time of the line before, µs.
         previous_us: i64,
     },
     /// A blank line before the end of the file.
     #[error("{path}:{line}: blank line inside the data")]
-    BlankLine { path: PathBuf, line: usize },
+    BlankLine {
+        /// The file (as named to the reader).
+        path: PathBuf,
+        /// Line number, 1-based.
+        line: usize,
+    },
     /// A palate outline with too few points, or a PHA.DAT with other than 2 points.
     #[error("{path}: {found} points, {expected}")]
     PointCount {
+        /// The file read or written.
         path: PathBuf,
+        /// Points it holds (or was given).
         found: usize,
+        /// The requirement, in words.
         expected: &'static str,
     },
     /// An odd number of values in a point file.
     #[error("{path}:{line}: odd number of values (x without y)")]
-    OddValues { path: PathBuf, line: usize },
+    OddValues {
+        /// The file (as named to the reader).
+        path: PathBuf,
+        /// Line of the last value, 1-based.
+        line: usize,
+    },
     /// A coordinate that cannot be written (reserved missing code or beyond the format).
     #[error("cannot write {what}: {value_cm} cm is outside the XRMB range (|value| < 100 cm)")]
-    OutOfRange { what: String, value_cm: f64 },
+    OutOfRange {
+        /// Which value, e.g. `frame 3 pellet T1` (0-based frame) or `palate point 2`.
+        what: String,
+        /// The value, cm (non-finite, or 100 cm or more in magnitude).
+        value_cm: f64,
+    },
     /// Alignment input or result problems.
     #[error("alignment: {0}")]
     Alignment(String),
     /// Scoring input problems (e.g. no overlap in time).
     #[error("scoring: {0}")]
     Score(String),
+    /// A file could not be read or written (the path is in the inner error).
     #[error(transparent)]
     Io(#[from] crate::io::IoError),
 }

@@ -245,7 +245,9 @@ pub struct PalateInputs<'a> {
 /// Settings of [`evaluate`].
 #[derive(Debug, Clone, Copy, Default)]
 pub struct EvalSettings {
+    /// Settings of the palate alignment ([`align_palate`]), used when a `PAL.DAT` is given.
     pub align: AlignSettings,
+    /// Settings of the scoring (time offset, minimum frames, time window).
     pub score: ScoreSettings,
 }
 
@@ -254,27 +256,38 @@ pub struct EvalSettings {
 pub struct AlignmentReport {
     /// In words: what was fitted on what.
     pub fitted_on: String,
+    /// Scale of the transform, recorded speaker / model (JSON `alignment.scale`).
     pub scale: f64,
+    /// Rotation of the transform, degrees counter-clockwise (JSON `alignment.rotation_deg`).
     pub rotation_deg: f64,
     /// mm.
     pub translation_mm: [f64; 2],
+    /// The fit itself (transform in cm and radians, palate residuals, ICP iterations): JSON
+    /// `alignment.fit`.
     pub fit: Alignment,
 }
 
 /// The result of one task, serialised as the `eval --out` report.
 #[derive(Debug, Clone, Serialize)]
 pub struct Evaluation {
+    /// [`TaskFiles::task`] (the `.txy` file stem in `vtinv eval`): JSON `task`.
     pub task: String,
+    /// Path of the measured `.txy`: JSON `txy`.
     pub txy: String,
+    /// Path of the audio the inversion was run on, if any: JSON `wav`.
     pub wav: Option<String>,
+    /// Path of the `invert --out` JSON scored, if any: JSON `estimate`.
     pub estimate: Option<String>,
     /// `None`: no `PAL.DAT`, scored in the model frame.
     pub alignment: Option<AlignmentReport>,
     /// What was fitted on what (also when nothing was).
     pub method: String,
+    /// Scores of the estimate in the recorded frame (model frame without `PAL.DAT`), with no
+    /// tongue correction: JSON `scores`.
     pub scores: ScoreReport,
     /// Distance of the measured T1-T4 to the estimated tongue outline (when known).
     pub outline_distances: Option<Vec<OutlineScore>>,
+    /// What `outline_distances` measures, or why it is absent: JSON `outline_note`.
     pub outline_note: Option<String>,
     /// Problems that did not stop the scoring (e.g. different durations).
     pub warnings: Vec<String>,
@@ -282,7 +295,7 @@ pub struct Evaluation {
     /// speaker folder ([`super::calibrate`]); `None` for a single task.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cross_validated: Option<super::calibrate::CrossValidatedScore>,
-    /// Frame times of the measured file, s.
+    /// The measured file (frame times, s; pellets, cm); not serialised.
     #[serde(skip)]
     pub measured: Txy,
     /// The estimate in the recorded frame (after the alignment), cm.
@@ -293,9 +306,13 @@ pub struct Evaluation {
 /// Source files of a task (for the report only).
 #[derive(Debug, Clone, Default)]
 pub struct TaskFiles {
+    /// Task name, named in the report and in warnings.
     pub task: String,
+    /// The measured `.txy`.
     pub txy: PathBuf,
+    /// The audio the estimate was inverted from, if any.
     pub wav: Option<PathBuf>,
+    /// The `invert --out` JSON scored, if any.
     pub estimate: Option<PathBuf>,
     /// Duration of the audio, s, when known (checked against the `.txy`).
     pub audio_duration_s: Option<f64>,
@@ -453,8 +470,11 @@ pub fn evaluate(
 /// A task of a speaker folder: `NAME.txy` with its `NAME.wav`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FolderTask {
+    /// Task name: the `.txy` file stem (e.g. `tp001`).
     pub name: String,
+    /// Path of `NAME.txy`.
     pub txy: PathBuf,
+    /// Path of `NAME.wav` (or `NAME.WAV`).
     pub wav: PathBuf,
 }
 
@@ -480,7 +500,9 @@ pub fn folder_tasks(dir: &Path) -> Result<Vec<FolderTask>, EvalError> {
 /// What a speaker folder holds: its tasks, and the `.txy` files without a `.wav`.
 #[derive(Debug, Clone)]
 pub struct FolderListing {
+    /// The `.txy` files that have their `.wav`, sorted by name.
     pub tasks: Vec<FolderTask>,
+    /// The `.txy` files without a `.wav` of the same name, sorted.
     pub without_wav: Vec<PathBuf>,
 }
 

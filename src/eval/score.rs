@@ -157,10 +157,13 @@ pub struct DimScore {
 /// Figures of one pellet.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PelletScore {
+    /// Which pellet (its name in JSON, e.g. `"T1"`).
     pub pellet: Pellet,
     /// Frames scored (both present, inside the estimate's span).
     pub frames: usize,
+    /// Figures of x (anterior), JSON `x`.
     pub x: DimScore,
+    /// Figures of y (superior), JSON `y`.
     pub y: DimScore,
     /// RMS of the Euclidean error, mm.
     pub rmse_mm: f64,
@@ -173,12 +176,15 @@ pub struct PelletScore {
 pub struct ScoreReport {
     /// Frames of the measured file.
     pub frames_total: usize,
+    /// The [`ScoreSettings::time_offset_s`] applied, s.
     pub time_offset_s: f64,
     /// First and last frame time of the measured file, s.
     pub measured_span_s: Option<[f64; 2]>,
     /// Earliest start and latest end of the estimates, in recording time (offset applied), s.
     /// When it differs from `measured_span_s` only the overlap is scored (callers may warn).
     pub estimate_span_s: Option<[f64; 2]>,
+    /// One entry per scored pellet, in the order of the estimates (JSON `scores.pellets` of
+    /// `eval --out`).
     pub pellets: Vec<PelletScore>,
     /// Pellets with an estimate but fewer than `min_frames` scored frames.
     pub skipped: Vec<Pellet>,
@@ -188,6 +194,7 @@ pub struct ScoreReport {
     pub mean_rmse_mm: Option<f64>,
     /// The same two over T1-T4 only.
     pub tongue_mean_r: Option<f64>,
+    /// Mean of the per-dimension RMSE over the scored T1-T4, mm.
     pub tongue_mean_rmse_mm: Option<f64>,
 }
 
@@ -289,10 +296,15 @@ fn mean_rmse_mm(pellets: &[PelletScore], only_tongue: bool) -> Option<f64> {
 pub struct PooledScore {
     /// Tasks pooled.
     pub tasks: usize,
+    /// One entry per scored pellet, figures over the pooled frames, in [`Pellet::ALL`] order.
     pub pellets: Vec<PelletScore>,
+    /// Mean of the available per-dimension pooled r over the scored pellets.
     pub mean_r: Option<f64>,
+    /// Mean of the per-dimension pooled RMSE over the scored pellets, mm.
     pub mean_rmse_mm: Option<f64>,
+    /// `mean_r` over the scored T1-T4 only.
     pub tongue_mean_r: Option<f64>,
+    /// `mean_rmse_mm` over the scored T1-T4 only, mm.
     pub tongue_mean_rmse_mm: Option<f64>,
 }
 
@@ -410,10 +422,15 @@ pub fn score(
 /// Distances of measured pellets to an estimated outline, per pellet.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OutlineScore {
+    /// Which measured pellet.
     pub pellet: Pellet,
+    /// Frames measured: pellet present, inside the outlines' span and the settings' window.
     pub frames: usize,
+    /// Mean distance to the outline, mm.
     pub mean_mm: f64,
+    /// RMS distance, mm.
     pub rms_mm: f64,
+    /// Largest distance, mm.
     pub max_mm: f64,
 }
 

@@ -40,13 +40,21 @@ pub const UM_PER_CM: f64 = 10_000.0;
 /// The eight XRMB pellets, in file column order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub enum Pellet {
+    /// Upper lip (`.txy` columns 2-3, 1-based).
     UL,
+    /// Lower lip (columns 4-5).
     LL,
+    /// Tongue pellet nearest the tip (columns 6-7).
     T1,
+    /// Second tongue pellet from the tip (columns 8-9).
     T2,
+    /// Third tongue pellet from the tip (columns 10-11).
     T3,
+    /// Tongue pellet furthest back, on the dorsum (columns 12-13).
     T4,
+    /// Mandible at the lower incisors (columns 14-15).
     MNI,
+    /// Mandible at the molars (columns 16-17).
     MNM,
 }
 
@@ -69,6 +77,8 @@ impl Pellet {
     pub fn index(self) -> usize {
         self as usize
     }
+    /// The XRMB name (`"UL"` … `"MNM"`), used in reports, the CSV and the `points_mm` keys of
+    /// an `invert --out` JSON.
     pub fn name(self) -> &'static str {
         match self {
             Pellet::UL => "UL",
@@ -81,6 +91,7 @@ impl Pellet {
             Pellet::MNM => "MNM",
         }
     }
+    /// The pellet of a [`Pellet::name`] (exact, case-sensitive); `None` for any other string.
     pub fn from_name(name: &str) -> Option<Pellet> {
         Pellet::ALL.into_iter().find(|p| p.name() == name)
     }
@@ -89,8 +100,11 @@ impl Pellet {
 /// The trajectory of one pellet: times (s) and positions (cm, `None` = missing).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PelletTrack {
+    /// Which pellet.
     pub pellet: Pellet,
+    /// Sample times, s; scoring requires them finite and strictly increasing.
     pub times_s: Vec<f64>,
+    /// One position per time (same length as `times_s`), cm, `None` where missing.
     pub points: Vec<Option<Point>>,
 }
 
@@ -104,9 +118,11 @@ pub struct Txy {
 }
 
 impl Txy {
+    /// Number of frames.
     pub fn len(&self) -> usize {
         self.times_s.len()
     }
+    /// `true` when there are no frames.
     pub fn is_empty(&self) -> bool {
         self.times_s.is_empty()
     }
