@@ -3,20 +3,30 @@
 /// Any error vtinv reports to a user. The CLI prints it and exits with code 2.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
+    /// From the articulatory model ([`crate::model`]): speaker, parameters, activations, a
+    /// diverged simulation.
     #[error(transparent)]
     Model(#[from] crate::model::ModelError),
+    /// From the target controller ([`crate::control`]), e.g. an invalid target sequence.
     #[error(transparent)]
     Control(#[from] crate::control::ControlError),
+    /// From the acoustics ([`crate::acoustics`]): area functions, tube files, settings.
     #[error(transparent)]
     Acoustics(#[from] crate::acoustics::AcousticsError),
+    /// From the signal analysis ([`crate::analysis`]): WAV input, analysis settings, labels.
     #[error(transparent)]
     Analysis(#[from] crate::analysis::AnalysisError),
+    /// From the codebook layer ([`crate::codebook`]), e.g. a file that is not a valid codebook.
     #[error(transparent)]
     Codebook(#[from] crate::codebook::CodebookError),
+    /// From the evaluation against X-ray microbeam data ([`crate::eval`]), e.g. an XRMB
+    /// file that does not parse.
     #[error(transparent)]
     Eval(#[from] crate::eval::EvalError),
+    /// From the inverse solver ([`crate::inverse`]).
     #[error(transparent)]
     Inverse(#[from] crate::inverse::InverseError),
+    /// A file that could not be read or written ([`crate::io`]).
     #[error(transparent)]
     Io(#[from] crate::io::IoError),
     /// A command-line argument that parses but makes no sense (e.g. a negative duration).

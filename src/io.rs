@@ -14,25 +14,33 @@ use std::path::{Path, PathBuf};
 /// An I/O failure, with the path involved.
 #[derive(Debug, thiserror::Error)]
 pub enum IoError {
+    /// A file could not be read (missing, unreadable, a directory, ...).
     #[error("cannot read {path}: {source}")]
     Read {
+        /// The file.
         path: PathBuf,
+        /// The underlying I/O error.
         source: std::io::Error,
     },
+    /// A file (or its temporary file) could not be created, written, synced or renamed.
     #[error("cannot write {path}: {source}")]
     Write {
+        /// The file.
         path: PathBuf,
+        /// The underlying I/O error.
         source: std::io::Error,
     },
 }
 
 impl IoError {
+    /// [`IoError::Read`] of `path` (for `map_err`).
     pub fn read(path: &Path, source: std::io::Error) -> Self {
         IoError::Read {
             path: path.to_path_buf(),
             source,
         }
     }
+    /// [`IoError::Write`] of `path` (for `map_err`).
     pub fn write(path: &Path, source: std::io::Error) -> Self {
         IoError::Write {
             path: path.to_path_buf(),

@@ -18,13 +18,19 @@ pub struct Svg {
 pub struct Panel {
     /// Page rectangle: left, top, width, height (px).
     pub left: f64,
+    /// Top edge (px from the top of the page).
     pub top: f64,
+    /// Width (px).
     pub width: f64,
+    /// Height (px).
     pub height: f64,
     /// Data range shown.
     pub x_min: f64,
+    /// Data x at the right edge (`x_min` is at the left edge).
     pub x_max: f64,
+    /// Data y at the bottom edge.
     pub y_min: f64,
+    /// Data y at the top edge.
     pub y_max: f64,
 }
 
@@ -72,6 +78,7 @@ fn escape(text: &str) -> String {
 }
 
 impl Svg {
+    /// An empty white page of `width` x `height` (px).
     pub fn new(width: f64, height: f64) -> Svg {
         Svg {
             width,

@@ -11,8 +11,13 @@ use crate::codebook::N_FORMANTS;
 /// are unvoiced or lack F1-F3.
 #[derive(Debug, Clone, Default)]
 pub struct FrameCandidates {
+    /// Codebook entry indices, nearest in the Bark F1-F3 space first; an outlier frame's
+    /// extra entries (other readings, neighbours' candidates) follow.
     pub entries: Vec<usize>,
+    /// Formant cost of each entry ([`formant_cost`] under its reading, plus
+    /// [`InversionSettings::relabel_penalty`] when that is not [`Reading::AsMeasured`]).
     pub costs: Vec<f64>,
+    /// The reading each cost is under, one per entry.
     pub readings: Vec<Reading>,
 }
 
@@ -22,8 +27,11 @@ pub struct FrameCandidates {
 /// arctic_a0007 it was chosen on many frames and the F1 misfit rose from 4 to 17 %.)
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum Reading {
+    /// F1-F4 are the tract's F1-F4, as tracked.
     #[default]
     AsMeasured,
+    /// The tracker lost F2: its F2 and F3 are the tract's F3 and F4, its F4 is ignored and
+    /// the tract's F2 counts as not measured.
     LostF2,
 }
 
@@ -40,6 +48,7 @@ pub enum Reading {
 pub const LOST_F2_MAX_SEPARATION_HZ: f64 = 600.0;
 
 impl Reading {
+    /// Every reading, [`Reading::AsMeasured`] first (cost ties go to it).
     pub const ALL: [Reading; 2] = [Reading::AsMeasured, Reading::LostF2];
 
     /// Whether this reading can explain a frame by model formants `model_hz` (Hz): a lost F2

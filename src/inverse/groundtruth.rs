@@ -58,6 +58,7 @@ lip_rounding = 0.7
 pub struct GroundTruth {
     /// Samples (peak 0.9) at `sample_rate_hz`.
     pub samples: Vec<f32>,
+    /// Sample rate of `samples` (Hz), as asked of [`generate`].
     pub sample_rate_hz: u32,
     /// Articulation frames of the dynamic model (every simulation step).
     pub frames: Vec<ArticulationFrame>,

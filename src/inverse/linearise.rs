@@ -30,6 +30,7 @@ pub struct LinearisationWorkspace {
 }
 
 impl LinearisationWorkspace {
+    /// Buffers sized for `forward`'s model.
     pub fn new(forward: &ModelForward) -> Self {
         LinearisationWorkspace {
             sensitivity: SensitivityWorkspace::new(&forward.model),

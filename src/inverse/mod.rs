@@ -59,20 +59,31 @@ pub use output::{Inversion, InversionFrame, InversionSummary, Source, TargetOut}
 /// Errors of the inverse layer (bad settings or a codebook that does not fit the model).
 #[derive(Debug, thiserror::Error)]
 pub enum InverseError {
+    /// A field of [`InversionSettings`] or of [`Problem`] out of range, or a step QP or
+    /// difference step that cannot be set up; the message names what.
     #[error("invalid inversion settings: {0}")]
     Settings(String),
+    /// Frame times of the track that are not finite, negative or not strictly increasing.
     #[error("invalid formant track: {0}")]
     Track(String),
+    /// The codebook was built for another speaker or model revision (fingerprint), has
+    /// other muscles, points or sections than the model, or has no valid entries.
     #[error("the codebook does not fit the model: {0}")]
     CodebookMismatch(String),
+    /// No formant Jacobian at this equilibrium (closed tract, fewer than four formants, a
+    /// tangent that is not definite). Inside [`invert`] it only ends that frame's refinement.
     #[error("linearisation failed: {0}")]
     Linearisation(String),
+    /// From the articulatory model (tract shapes of an equilibrium, muscle workspaces).
     #[error(transparent)]
     Model(#[from] crate::model::ModelError),
+    /// From the acoustics (area functions, synthesis of ground truth).
     #[error(transparent)]
     Acoustics(#[from] crate::acoustics::AcousticsError),
+    /// From the codebook layer (the sampling spec, the formant index).
     #[error(transparent)]
     Codebook(#[from] crate::codebook::CodebookError),
+    /// From the target controller (the dynamic re-simulation, ground truth).
     #[error(transparent)]
     Control(#[from] crate::control::ControlError),
 }
@@ -201,6 +212,8 @@ impl Default for InversionSettings {
 }
 
 impl InversionSettings {
+    /// Check every setting's range (done by [`invert`] first); [`InverseError::Settings`]
+    /// names the first one out of range.
     pub fn validate(&self) -> Result<(), InverseError> {
         let bad = |m: &str| Err(InverseError::Settings(m.to_string()));
         if !(1..=1000).contains(&self.candidates) {
@@ -259,16 +272,22 @@ impl InversionSettings {
 
 /// The model, the codebook and what the refinement may move.
 pub struct Problem<'a> {
+    /// The model the refinement and the re-simulation solve.
     pub forward: &'a ModelForward,
+    /// The codebook the candidates come from (built for `forward`).
     pub codebook: &'a Codebook,
+    /// k-NN over the codebook's valid entries in the Bark F1-F3 space, without the entries
+    /// with the jaw through the teeth when [`Problem::excludes_jaw_through_teeth`].
     pub index: FormantIndex,
     /// Muscles the refinement moves (range wider than a point).
     pub free: Vec<usize>,
     /// Bounds of every muscle (MAP order).
     pub lower: Vec<f64>,
+    /// Upper bounds of every muscle (MAP order), in [0, 1].
     pub upper: Vec<f64>,
     /// Antagonist pairs (MAP indices): never both active.
     pub antagonists: Vec<(usize, usize)>,
+    /// Muscle names in MAP order (the codebook's); keys of the output's `activations`.
     pub muscle_names: Vec<String>,
     /// Codebook point indices of T1-T4 and MNI (for the jump price).
     pub jump_points: Vec<usize>,

@@ -26,14 +26,21 @@ pub enum Source {
 /// Area function: section lengths and areas, glottis first.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AreaOut {
+    /// Section lengths (cm; equal sections of the tract length, divided by the formant
+    /// scale: the speaker's tract).
     pub length_cm: Vec<f64>,
+    /// Section areas (cm²), one per section of `length_cm`.
     pub area_cm2: Vec<f64>,
 }
 
 /// The dynamic re-simulation at a frame time.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DynamicFrame {
+    /// F1-F4 (Hz) of the re-simulated tract, times the formant scale (JSON
+    /// `dynamic.formants_model_hz`); `None` where the tract is closed or fewer than four
+    /// formants are found.
     pub formants_model_hz: Option<[f64; N_FORMANTS]>,
+    /// Re-simulated [`OUTPUT_POINTS`] (mm, XRMB incisor frame; JSON `dynamic.points_mm`).
     pub points_mm: BTreeMap<String, [f64; 2]>,
     /// As [`InversionFrame::jaw_through_teeth_mm`], for the re-simulated shape (the dynamic
     /// model's jaw is not limited, only reported).
@@ -43,14 +50,23 @@ pub struct DynamicFrame {
 /// One frame of the result.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct InversionFrame {
+    /// Time of the analysis frame (s from the start of the recording).
     pub time_s: f64,
+    /// Voiced per the analysis' pitch path.
     pub voiced: bool,
+    /// Where the articulatory numbers of this frame come from.
     pub source: Source,
+    /// Measured F0 (Hz; voiced frames only).
     pub f0_hz: Option<f64>,
+    /// F1-F4 as tracked from the recording (Hz; not normalised by the formant scale, not
+    /// relabelled by a lost-F2 reading); `None` where a track is empty.
     pub formants_measured_hz: [Option<f64>; N_FORMANTS],
     /// Formants of the static equilibrium (only for `source = static`).
     pub formants_model_hz: Option<[f64; N_FORMANTS]>,
+    /// Muscle activations (0-1) by muscle name: refined (static) or interpolated; `None`
+    /// for `source = none`.
     pub activations: Option<BTreeMap<String, f64>>,
+    /// Area function of the static shape, or interpolated; `None` for `source = none`.
     pub area_function: Option<AreaOut>,
     /// T1-T4, MNI, MNM, UL, LL (mm, incisor frame).
     pub points_mm: Option<BTreeMap<String, [f64; 2]>>,
@@ -74,17 +90,25 @@ pub struct InversionFrame {
 /// A control-point target of the dynamic re-simulation.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TargetOut {
+    /// Target instant (s): the static frame's time the target should be reached at; it is
+    /// commanded [`super::dynamic::TARGET_LEAD_S`] earlier (the first one at 0 s).
     pub time_s: f64,
+    /// `tongue_tip`, `tongue_dorsum` or `jaw` ([`crate::control::ControlPoint::name`]).
     pub control_point: String,
+    /// Target position after the analysis-by-synthesis corrections (mm, XRMB incisor frame).
     pub x_mm: f64,
+    /// See `x_mm`.
     pub y_mm: f64,
 }
 
 /// Summary figures.
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct InversionSummary {
+    /// Analysis frames of the recording (the length of [`Inversion::frames`]).
     pub frames: usize,
+    /// Frames the analysis found voiced.
     pub voiced_frames: usize,
+    /// Frames with a refined static equilibrium (`source = static`).
     pub refined_frames: usize,
     /// Mean |model - measured| / measured of F1-F4 over refined frames (%), static result.
     pub mean_formant_error_pct: [Option<f64>; N_FORMANTS],
@@ -93,6 +117,7 @@ pub struct InversionSummary {
     /// Frames whose re-simulated jaw is through the upper teeth (above
     /// [`JAW_THROUGH_TEETH_REPORT_MM`]; when the re-simulation ran).
     pub dynamic_jaw_through_teeth_frames: Option<usize>,
+    /// Wall-clock time of the command (s), set by the CLI; 0 from [`super::invert`].
     pub elapsed_s: f64,
     /// Speaker normalisation factor: measured formants were matched after division by it;
     /// model formants are reported multiplied by it and section lengths divided by it (the
@@ -102,6 +127,7 @@ pub struct InversionSummary {
     /// Static frames whose jaw is through the upper teeth ([`InversionFrame::jaw_through_teeth_mm`]
     /// above [`JAW_THROUGH_TEETH_REPORT_MM`]), and the largest closure of any (mm).
     pub jaw_through_teeth_frames: usize,
+    /// Largest [`InversionFrame::jaw_through_teeth_mm`] of any static frame (mm; 0 if none).
     pub max_jaw_through_teeth_mm: f64,
     /// Pairs of consecutive static frames between which the tongue (mean displacement of
     /// T1-T4) moves faster than [`IMPLAUSIBLE_TONGUE_SPEED_CM_S`], and the largest such speed
@@ -109,7 +135,11 @@ pub struct InversionSummary {
     /// a weak continuity term; where those jump (tracker errors, consonant releases) the static
     /// tongue can jump too. The dynamic re-simulation is the physically possible trajectory.
     pub fast_tongue_transitions: usize,
+    /// The largest tongue speed between any two consecutive static frames, fast or not
+    /// (cm/s; 0 when there is no such pair).
     pub max_tongue_speed_cm_s: f64,
+    /// Why little or nothing was inverted (no voiced frames, none usable, usable frames that
+    /// could not be refined); `None` when every usable frame was refined.
     pub note: Option<String>,
     /// The misfits over labelled phones (with phone labels: [`label_frames`]).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -139,10 +169,15 @@ pub struct LabelledSummary {
 /// Misfits over the static frames of one phone.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PhoneMisfit {
+    /// The phone, in its alphabet's compared form.
     pub phone: String,
+    /// Whether the alphabet counts it as a vowel.
     pub vowel: bool,
+    /// Static frames inside its segments.
     pub frames: usize,
+    /// Mean misfit of F1-F4 (%) over those frames, static result.
     pub mean_formant_error_pct: [Option<f64>; N_FORMANTS],
+    /// The same for the dynamic re-simulation at those frames (when run).
     pub dynamic_mean_formant_error_pct: Option<[Option<f64>; N_FORMANTS]>,
 }
 
@@ -150,9 +185,13 @@ pub struct PhoneMisfit {
 /// its central half (`invert --segments`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SegmentArticulation {
+    /// The segment's label, as in the label file.
     pub phone: String,
+    /// Whether the labels' alphabet counts it as a vowel.
     pub vowel: bool,
+    /// Start of the segment (s).
     pub start_s: f64,
+    /// End of the segment (s).
     pub end_s: f64,
     /// Static frames inside the segment.
     pub static_frames: usize,
@@ -361,16 +400,26 @@ pub fn static_tongue_speeds_cm_s(frames: &[InversionFrame]) -> Vec<f64> {
 /// The whole result.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Inversion {
+    /// Version of vtinv that wrote the result ([`crate::VERSION`]).
     pub version: String,
+    /// The codebook used: its path, or the embedded default's description; set by the CLI
+    /// (empty from [`super::invert`]).
     pub codebook: String,
+    /// The codebook's model fingerprint (16 hex digits).
     pub codebook_fingerprint: String,
     /// The analysis ceiling (maximum formant, Hz) of the measured tracks, when the caller
     /// analysed the recording (the CLI: chosen per recording unless given).
     pub analysis_max_formant_hz: Option<f64>,
+    /// The units of the numbers, in words (for a reader of the JSON).
     pub units: String,
+    /// The settings the inversion ran with.
     pub settings: InversionSettings,
+    /// Summary figures.
     pub summary: InversionSummary,
+    /// One per analysis frame, in time order.
     pub frames: Vec<InversionFrame>,
+    /// Control-point targets of the dynamic re-simulation, three per target instant (empty
+    /// when it did not run).
     pub targets: Vec<TargetOut>,
     /// Node positions of the static frames (for pictures; not serialised).
     #[serde(skip)]

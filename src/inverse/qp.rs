@@ -36,15 +36,21 @@ pub struct StepProblem<'a> {
     pub previous: Option<&'a [f64]>,
     /// Lower/upper bounds of the free muscles.
     pub lower: &'a [f64],
+    /// Upper bounds of the free muscles (0 for an antagonist locked out).
     pub upper: &'a [f64],
     /// Model formants at the iterate and measured ones (Hz); measured `None` is skipped.
     pub model_hz: [f64; N_FORMANTS],
+    /// Measured F1-F4 (Hz) the step fits, as the path reads the frame.
     pub measured_hz: [Option<f64>; N_FORMANTS],
     /// dF_k/da_j, one row per free muscle.
     pub jacobian: &'a [[f64; N_FORMANTS]],
+    /// Weights of the relative F1-F4 misfits ([`super::InversionSettings::formant_weights`]).
     pub weights: [f64; N_FORMANTS],
+    /// Weight of the continuity term (unused when `previous` is `None`).
     pub lambda_previous: f64,
+    /// Weight of the effort term (pulls activations to 0).
     pub lambda_effort: f64,
+    /// Trust region: largest change of one activation in the step (activation units).
     pub radius: f64,
     /// Shape anchor term (`None`: no anchor).
     pub anchor: Option<Anchor<'a>>,
@@ -74,6 +80,7 @@ pub struct Anchor<'a> {
     pub offset_mm: [f64; ANCHOR_DIM],
     /// dP/da_j (mm per activation unit), one row per free muscle.
     pub jacobian: &'a [[f64; ANCHOR_DIM]],
+    /// Weight per mm² of the mean squared displacement of the four points.
     pub weight: f64,
 }
 
@@ -98,16 +105,23 @@ impl Anchor<'_> {
 /// How the QP ended (clarabel's status, folded).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum QpStatus {
+    /// Solved to clarabel's accuracy.
     Solved,
+    /// Solved to clarabel's reduced accuracy.
     AlmostSolved,
+    /// Stopped at the iteration limit (100) or the time limit.
     MaxIterations,
+    /// Any other clarabel status (numerical error, insufficient progress, infeasibility).
     NumericalError,
 }
 
 /// The step and the objective's predicted value.
 #[derive(Debug, Clone)]
 pub struct QpStep {
+    /// How clarabel ended.
     pub status: QpStatus,
+    /// Activation change of each free muscle (order of [`StepProblem::current`]), clamped
+    /// into the bounds and the trust region; 0 where the solver gave no finite value.
     pub delta: Vec<f64>,
     /// Linearised objective at `d` (same units as [`objective`]).
     pub predicted: f64,

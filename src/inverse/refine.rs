@@ -22,9 +22,14 @@ pub const JAW_SLACK_CM: f64 = 0.005;
 /// One refined frame: the MAP, its static equilibrium and what it produces.
 #[derive(Debug, Clone)]
 pub struct RefinedFrame {
+    /// Index of the frame in the track (0-based).
     pub frame: usize,
+    /// The refined activations of every muscle (MAP order, [`Problem::muscle_names`]).
     pub map: Vec<f64>,
+    /// Node positions of its static equilibrium (cm, model frame).
     pub positions: Vec<V3>,
+    /// Area function, formants and points of that equilibrium, as the codebook evaluates an
+    /// entry (model formants, not yet multiplied by the formant scale).
     pub data: EntryData,
     /// Formant part of the objective at the end (weighted squared relative misfit).
     pub formant_cost: f64,
