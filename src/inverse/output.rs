@@ -628,7 +628,7 @@ pub fn assemble(
         Some("no voiced frames: nothing to invert (the recording is silent or unvoiced)".into())
     } else if usable_frames == 0 {
         Some(format!(
-            "{voiced} voiced frames, but none with all of F1-F4 measured (the signal is too \
+            "{voiced} voiced frames, but none with F1-F3 measured (the signal is too \
              faint or too noisy for the formant analysis): nothing to invert"
         ))
     } else if refined_frames < usable_frames {
