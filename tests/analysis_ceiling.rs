@@ -95,7 +95,7 @@ fn model_speech_gets_a_lower_ceiling_and_loses_its_f2_f3_bias() {
     assert!(choice.max_formant_hz < 4900.0, "{choice:?}");
     assert_eq!(
         choice.roughness.len(),
-        CeilingSearch::default().grid().len()
+        CeilingSearch::default().grid().unwrap().len()
     );
     // The default ceiling's bias is real (premise) and the chosen ceiling removes most of it.
     assert!(

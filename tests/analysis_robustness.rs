@@ -165,12 +165,12 @@ fn directory_and_missing_file() {
 }
 
 #[test]
-fn zero_length_audio_gives_empty_track() {
+fn zero_length_audio_is_an_error_and_short_audio_gives_empty_track() {
+    // No samples is an error (an empty track only failed later, less clearly).
     let p = write("zero_len.wav", &pcm16(&[], 16_000));
-    let (track, summary) = analyse(&p).unwrap();
-    assert!(track.frames.is_empty());
-    assert_eq!(summary.frames, 0);
-    // Shorter than one window (50 ms): also no frames.
+    let e = analyse(&p).unwrap_err();
+    assert!(matches!(e, AnalysisError::NoSamples(_)), "{e}");
+    // Shorter than one window (50 ms): no frames.
     let p = write("short.wav", &pcm16(&vowel_a(16_000)[..400], 16_000));
     assert!(analyse(&p).unwrap().0.frames.is_empty());
 }

@@ -1,16 +1,26 @@
 //! Area functions: the vocal tract as a chain of cylindrical sections, glottis to lips, with
 //! optional closed side branches (e.g. the piriform fossae).
 //!
-//! An [`AreaFunction`] is always valid once constructed: at least one section, every length
-//! finite and > 0, every area finite and >= 0. An area of exactly 0 is a closure (e.g. a stop
+//! An [`AreaFunction`] is always valid once constructed: 1 to [`MAX_SECTIONS`] sections,
+//! every length in (0, [`MAX_SECTION_LENGTH_CM`]] cm, every area in
+//! [0, [`MAX_SECTION_AREA_CM2`]] cm², a total length of at most [`MAX_TRACT_LENGTH_CM`]; side
+//! branches are held to the same bounds. The bounds are far beyond any vocal tract: they catch
+//! unit mistakes and corrupt numbers, and keep the solvers' grids (cells of the synthesiser
+//! and of the lossless reference) a sane size. An area of exactly 0 is a closure (e.g. a stop
 //! consonant): it is valid input, and the solvers report no formants through it.
 
 use std::path::Path;
 
-/// Largest section length a CSV area function may give (cm).
+use crate::error::compact_number;
+
+/// Largest section length of an area function (cm).
 pub const MAX_SECTION_LENGTH_CM: f64 = 100.0;
-/// Largest section area a CSV area function may give (cm²).
+/// Largest section area of an area function (cm²).
 pub const MAX_SECTION_AREA_CM2: f64 = 1000.0;
+/// Most sections of an area function or side branch, and of [`AreaFunction::resample`].
+pub const MAX_SECTIONS: usize = 10_000;
+/// Largest total length of an area function or side branch (cm).
+pub const MAX_TRACT_LENGTH_CM: f64 = 1000.0;
 
 use super::AcousticsError;
 
@@ -70,25 +80,43 @@ pub struct AreaFunction {
     branches: Vec<SideBranch>,
 }
 
-fn check_sections(sections: &[Section], what: &str) -> Result<(), AcousticsError> {
-    if sections.is_empty() {
+fn check_count(count: usize, what: &str) -> Result<(), AcousticsError> {
+    if count == 0 {
         return Err(AcousticsError::Empty(what.to_string()));
     }
+    if count > MAX_SECTIONS {
+        return Err(AcousticsError::TooManySections {
+            what: what.to_string(),
+            count,
+        });
+    }
+    Ok(())
+}
+
+fn check_sections(sections: &[Section], what: &str) -> Result<(), AcousticsError> {
+    check_count(sections.len(), what)?;
     for (i, s) in sections.iter().enumerate() {
-        if !s.length_cm.is_finite() || s.length_cm <= 0.0 {
+        if !(s.length_cm.is_finite() && s.length_cm > 0.0 && s.length_cm <= MAX_SECTION_LENGTH_CM) {
             return Err(AcousticsError::InvalidLength {
                 what: what.to_string(),
                 section: i,
                 value: s.length_cm,
             });
         }
-        if !s.area_cm2.is_finite() || s.area_cm2 < 0.0 {
+        if !(s.area_cm2.is_finite() && (0.0..=MAX_SECTION_AREA_CM2).contains(&s.area_cm2)) {
             return Err(AcousticsError::InvalidArea {
                 what: what.to_string(),
                 section: i,
                 value: s.area_cm2,
             });
         }
+    }
+    let total: f64 = sections.iter().map(|s| s.length_cm).sum();
+    if total > MAX_TRACT_LENGTH_CM {
+        return Err(AcousticsError::TooLong {
+            what: what.to_string(),
+            length_cm: total,
+        });
     }
     Ok(())
 }
@@ -108,6 +136,8 @@ impl AreaFunction {
         section_length_cm: f64,
         areas_cm2: &[f64],
     ) -> Result<AreaFunction, AcousticsError> {
+        // Before the copy: a huge slice must not be doubled just to be refused.
+        check_count(areas_cm2.len(), "area function")?;
         AreaFunction::new(
             areas_cm2
                 .iter()
@@ -122,9 +152,8 @@ impl AreaFunction {
         area_cm2: f64,
         n: usize,
     ) -> Result<AreaFunction, AcousticsError> {
-        if n == 0 {
-            return Err(AcousticsError::Empty("area function".into()));
-        }
+        // Before `vec!`: an absurd `n` must not allocate.
+        check_count(n, "area function")?;
         AreaFunction::uniform_sections(length_cm / n as f64, &vec![area_cm2; n])
     }
 
@@ -141,7 +170,7 @@ impl AreaFunction {
                 index,
                 message: format!(
                     "position {} cm is outside the main tract [0, {total}) cm",
-                    branch.position_cm
+                    compact_number(branch.position_cm)
                 ),
             });
         }
@@ -201,13 +230,22 @@ impl AreaFunction {
     /// volume of every stretch: each new area is the length-weighted mean of the old areas it
     /// covers. A new section that overlaps a closure (area 0) is itself a closure, so a
     /// closed tract stays closed (a mean would open it). Side branches are kept unchanged
-    /// (their positions are distances, which do not change).
+    /// (their positions are distances, which do not change). `n_sections` must be 1 to
+    /// [`MAX_SECTIONS`].
     pub fn resample(&self, n_sections: usize) -> Result<AreaFunction, AcousticsError> {
-        if n_sections == 0 {
-            return Err(AcousticsError::InvalidSettings(
-                "resample to 0 sections".into(),
-            ));
+        if !(1..=MAX_SECTIONS).contains(&n_sections) {
+            return Err(AcousticsError::InvalidSettings(format!(
+                "n_sections: cannot resample to {n_sections} sections (must be 1 to at most \
+                 {MAX_SECTIONS})"
+            )));
         }
+        Ok(self.resample_unchecked(n_sections))
+    }
+
+    /// [`AreaFunction::resample`] without the cap, for the synthesiser's cells (their count
+    /// follows from the bounded length and the cell size, and may exceed [`MAX_SECTIONS`]).
+    /// `n_sections` must be >= 1.
+    pub(crate) fn resample_unchecked(&self, n_sections: usize) -> AreaFunction {
         let total = self.total_length_cm();
         let dx = total / n_sections as f64;
         let mut out = Vec::with_capacity(n_sections);
@@ -250,10 +288,10 @@ impl AreaFunction {
             };
             out.push(Section::new(b - a, area));
         }
-        Ok(AreaFunction {
+        AreaFunction {
             sections: out,
             branches: self.branches.clone(),
-        })
+        }
     }
 
     /// Parse the `vtinv tube` CSV format: one section per row `length_cm,area_cm2`, glottis
@@ -283,14 +321,13 @@ impl AreaFunction {
             match parsed {
                 Some((length, area)) => {
                     let section = sections.len();
-                    // Bounds far beyond any vocal tract: they catch unit mistakes (m, mm²)
-                    // and corrupt numbers without limiting real or synthetic tubes.
+                    // The bounds of `AreaFunction::new`, checked here to name the line.
                     if !length.is_finite() || length <= 0.0 || length > MAX_SECTION_LENGTH_CM {
                         return Err(AcousticsError::Csv {
                             line: line_no,
                             message: format!(
                                 "section {section}: length must be in (0, {MAX_SECTION_LENGTH_CM}] cm, got {}",
-                                crate::error::compact_number(length)
+                                compact_number(length)
                             ),
                         });
                     }
@@ -299,7 +336,7 @@ impl AreaFunction {
                             line: line_no,
                             message: format!(
                                 "section {section}: area must be in [0, {MAX_SECTION_AREA_CM2}] cm^2, got {}",
-                                crate::error::compact_number(area)
+                                compact_number(area)
                             ),
                         });
                     }

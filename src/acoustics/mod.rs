@@ -39,7 +39,10 @@ pub mod transfer;
 
 use std::path::PathBuf;
 
-pub use area::{AreaFunction, Section, SideBranch};
+pub use area::{
+    AreaFunction, Section, SideBranch, MAX_SECTIONS, MAX_SECTION_AREA_CM2, MAX_SECTION_LENGTH_CM,
+    MAX_TRACT_LENGTH_CM,
+};
 pub use from_model::area_function_of;
 pub use plot::{
     area_function_panel, draw_area_function, draw_transfer_function, transfer_function_panel,
@@ -52,6 +55,7 @@ pub use synth::{
 pub use transfer::{
     formants, spectrum, transfer_function, FormantSettings, FormantSolver, Formants, Glottis,
     Losses, Spectrum, TransferSettings, WallParameters, DB_FLOOR, MAX_FORMANTS,
+    MAX_SPECTRUM_FREQ_HZ, MAX_SPECTRUM_POINTS,
 };
 
 /// Errors of the acoustics layer.
@@ -63,18 +67,34 @@ pub enum AcousticsError {
     Empty(String),
     #[error("{path}: empty {what}")]
     EmptyFile { path: PathBuf, what: String },
-    #[error("invalid {what}: section {section} has length {value} cm (must be finite and > 0)")]
+    #[error(
+        "invalid {what}: section {section} has length {} cm (must be in (0, {max}] cm)",
+        crate::error::compact_number(*value),
+        max = area::MAX_SECTION_LENGTH_CM
+    )]
     InvalidLength {
         what: String,
         section: usize,
         value: f64,
     },
-    #[error("invalid {what}: section {section} has area {value} cm^2 (must be finite and >= 0)")]
+    #[error(
+        "invalid {what}: section {section} has area {} cm^2 (must be in [0, {max}] cm^2)",
+        crate::error::compact_number(*value),
+        max = area::MAX_SECTION_AREA_CM2
+    )]
     InvalidArea {
         what: String,
         section: usize,
         value: f64,
     },
+    #[error("invalid {what}: {count} sections (at most {max})", max = area::MAX_SECTIONS)]
+    TooManySections { what: String, count: usize },
+    #[error(
+        "invalid {what}: total length {} cm (at most {max} cm)",
+        crate::error::compact_number(*length_cm),
+        max = area::MAX_TRACT_LENGTH_CM
+    )]
+    TooLong { what: String, length_cm: f64 },
     #[error("invalid side branch {index}: {message}")]
     SideBranch { index: usize, message: String },
     #[error("line {line}: {message}")]

@@ -445,10 +445,13 @@ impl TubeSimulator {
     /// Cells for `af`: `N = round(L / dx)` (at least 2), areas as cell means.
     pub fn set_area_function(&mut self, af: &AreaFunction) {
         let n = ((af.total_length_cm() / self.dx).round() as usize).max(2);
-        let cells: Vec<f64> = match af.resample(n) {
-            Ok(r) => r.sections().iter().map(|s| s.area_cm2).collect(),
-            Err(_) => vec![0.0; n],
-        };
+        // Uncapped: the cell count follows from the bounded length and the cell size.
+        let cells: Vec<f64> = af
+            .resample_unchecked(n)
+            .sections()
+            .iter()
+            .map(|s| s.area_cm2)
+            .collect();
         self.set_cell_areas(&cells);
         self.set_side_branches(af.side_branches());
     }
@@ -475,12 +478,20 @@ impl TubeSimulator {
             self.branches.push(BranchLine::default());
         }
         for (k, sb) in branches.iter().enumerate() {
-            let m = ((sb.length_cm() / self.dx).round() as usize).max(1);
-            let cells: Vec<f64> =
-                match AreaFunction::new(sb.sections.clone()).and_then(|a| a.resample(m)) {
-                    Ok(r) => r.sections().iter().map(|s| s.area_cm2).collect(),
-                    Err(_) => vec![0.0; m],
-                };
+            let cells: Vec<f64> = match AreaFunction::new(sb.sections.clone()) {
+                Ok(a) => {
+                    let m = ((a.total_length_cm() / self.dx).round() as usize).max(1);
+                    a.resample_unchecked(m)
+                        .sections()
+                        .iter()
+                        .map(|s| s.area_cm2)
+                        .collect()
+                }
+                // An invalid branch (its fields are public) is a closed stub: no flow enters
+                // it, and its length sizes nothing.
+                Err(_) => vec![0.0],
+            };
+            let m = cells.len();
             let atten: Vec<f64> = cells.iter().map(|&a| self.attenuation(a)).collect();
             let line = &mut self.branches[k];
             line.junction = ((sb.position_cm / self.dx).round() as usize).clamp(1, n - 1);

@@ -1158,16 +1158,30 @@ pub fn transfer_function(
     Ok(solver.h_many(freqs_hz))
 }
 
-/// `H(f)` on `n_points` frequencies evenly spaced from 0 to `max_freq_hz` inclusive.
+/// Most points of a [`spectrum`] (a 0.005 Hz step at 5 kHz).
+pub const MAX_SPECTRUM_POINTS: usize = 1_000_000;
+/// Highest `max_freq_hz` of a [`spectrum`] (Hz), as for [`FormantSettings::max_freq_hz`].
+pub const MAX_SPECTRUM_FREQ_HZ: f64 = 1.0e6;
+
+/// `H(f)` on `n_points` frequencies evenly spaced from 0 to `max_freq_hz` inclusive:
+/// `max_freq_hz` in (0, [`MAX_SPECTRUM_FREQ_HZ`]], `n_points` 2 to [`MAX_SPECTRUM_POINTS`].
 pub fn spectrum(
     af: &AreaFunction,
     settings: &TransferSettings,
     max_freq_hz: f64,
     n_points: usize,
 ) -> Result<Spectrum, AcousticsError> {
-    if !(max_freq_hz.is_finite() && max_freq_hz > 0.0) || n_points < 2 {
+    if !(max_freq_hz.is_finite() && max_freq_hz > 0.0 && max_freq_hz <= MAX_SPECTRUM_FREQ_HZ) {
         return Err(AcousticsError::InvalidSettings(format!(
-            "spectrum needs max frequency > 0 and >= 2 points, got {max_freq_hz} Hz, {n_points}"
+            "spectrum max_freq_hz {} Hz: must be in (0, {}] Hz",
+            crate::error::compact_number(max_freq_hz),
+            crate::error::compact_number(MAX_SPECTRUM_FREQ_HZ)
+        )));
+    }
+    // Before the allocation: an absurd count must not try to allocate it.
+    if !(2..=MAX_SPECTRUM_POINTS).contains(&n_points) {
+        return Err(AcousticsError::InvalidSettings(format!(
+            "spectrum n_points: {n_points} points, must be 2 to at most {MAX_SPECTRUM_POINTS}"
         )));
     }
     let freqs_hz: Vec<f64> = (0..n_points)

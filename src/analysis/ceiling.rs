@@ -56,31 +56,71 @@ impl Default for CeilingSearch {
     }
 }
 
+/// Most ceilings a [`CeilingSearch`] may try (each is a full analysis of the recording).
+pub const MAX_CEILINGS: usize = 1001;
+
 impl CeilingSearch {
-    fn validate(&self) -> Result<(), AnalysisError> {
-        let ok = self.lowest_hz.is_finite()
-            && self.highest_hz.is_finite()
-            && self.lowest_hz > 0.0
-            && self.highest_hz >= self.lowest_hz
-            && self.step_hz > 0.0
-            && (self.highest_hz - self.lowest_hz) / self.step_hz <= 1000.0
-            && self.reference_hz.is_finite()
-            && self.tolerance >= 1.0;
-        if ok {
-            Ok(())
-        } else {
+    /// Check the fields: finite, `0 < lowest_hz <= highest_hz` (equal: one ceiling),
+    /// `step_hz > 0` with at most [`MAX_CEILINGS`] ceilings, `reference_hz > 0`,
+    /// `tolerance >= 1`. Called by every function that uses the search.
+    pub fn validate(&self) -> Result<(), AnalysisError> {
+        use crate::error::compact_number as n;
+        let bad = |m: String| {
             Err(AnalysisError::InvalidSettings(format!(
-                "ceiling search {self:?}: needs 0 < lowest <= highest, step > 0 (at most 1000 \
-                 steps), tolerance >= 1"
+                "ceiling search: {m}"
             )))
+        };
+        let (lo, hi) = (self.lowest_hz, self.highest_hz);
+        if !(lo.is_finite() && lo > 0.0) {
+            return bad(format!("lowest_hz {} Hz must be finite and > 0", n(lo)));
         }
+        if !(hi.is_finite() && hi >= lo) {
+            return bad(format!(
+                "highest_hz {} Hz must be finite and >= lowest_hz {} Hz",
+                n(hi),
+                n(lo)
+            ));
+        }
+        if !(self.step_hz.is_finite() && self.step_hz > 0.0) {
+            return bad(format!(
+                "step_hz {} Hz must be finite and > 0",
+                n(self.step_hz)
+            ));
+        }
+        // As a float: the count itself may not fit a usize.
+        let steps = ((hi - lo) / self.step_hz + 1e-9).floor();
+        if steps + 1.0 > MAX_CEILINGS as f64 {
+            return bad(format!(
+                "{}-{} Hz in steps of {} Hz gives {} ceilings, at most {MAX_CEILINGS} ceilings \
+                 are tried",
+                n(lo),
+                n(hi),
+                n(self.step_hz),
+                n(steps + 1.0)
+            ));
+        }
+        if !(self.reference_hz.is_finite() && self.reference_hz > 0.0) {
+            return bad(format!(
+                "reference_hz {} Hz must be finite and > 0",
+                n(self.reference_hz)
+            ));
+        }
+        if !(self.tolerance.is_finite() && self.tolerance >= 1.0) {
+            return bad(format!(
+                "tolerance {} must be finite and >= 1",
+                n(self.tolerance)
+            ));
+        }
+        Ok(())
     }
 
     /// This search limited to a recording whose Nyquist frequency is `nyquist_hz`: no ceiling
-    /// above it is tried (nor taken as the reference). An error when even the lowest ceiling
-    /// is above it.
+    /// above it is tried (nor taken as the reference). An error when the search is invalid
+    /// ([`Self::validate`]) or even the lowest ceiling is above the Nyquist frequency.
     pub fn within_nyquist(&self, nyquist_hz: f64) -> Result<CeilingSearch, AnalysisError> {
-        if self.lowest_hz > nyquist_hz {
+        self.validate()?;
+        // `!(<=)`: a NaN Nyquist frequency is refused too.
+        if !(self.lowest_hz <= nyquist_hz) {
             return Err(AnalysisError::InvalidSettings(format!(
                 "the automatic ceiling tries {}-{} Hz, above this recording's Nyquist frequency \
                  {} Hz (sample rate {} Hz): give the maximum formant instead, at most {} Hz \
@@ -100,12 +140,14 @@ impl CeilingSearch {
         })
     }
 
-    /// The ceilings tried, lowest first.
-    pub fn grid(&self) -> Vec<f64> {
+    /// The ceilings tried, lowest first (an error when the search is invalid, see
+    /// [`Self::validate`]).
+    pub fn grid(&self) -> Result<Vec<f64>, AnalysisError> {
+        self.validate()?;
         let n = ((self.highest_hz - self.lowest_hz) / self.step_hz + 1e-9).floor() as usize;
-        (0..=n)
+        Ok((0..=n)
             .map(|k| self.lowest_hz + k as f64 * self.step_hz)
-            .collect()
+            .collect())
     }
 }
 
@@ -146,14 +188,14 @@ pub fn analyse_with_chosen_ceiling(
     search: &CeilingSearch,
     analyse: impl Fn(&AnalysisSettings) -> Result<Track, AnalysisError>,
 ) -> Result<(Track, CeilingChoice), AnalysisError> {
-    search.validate()?;
+    let grid = search.grid()?;
     let with = |hz: f64| {
         let mut s = base.clone();
         s.formant.max_formant_hz = hz;
         s
     };
     let mut tried = Vec::new();
-    for hz in search.grid() {
+    for hz in grid {
         let track = analyse(&with(hz))?;
         tried.push((hz, track_roughness(&track), track));
     }

@@ -8,8 +8,14 @@
 use nalgebra::DMatrix;
 use rustfft::num_complex::Complex64;
 
-/// Highest polynomial degree the Laguerre root finder handles (LPC order).
+/// Highest polynomial degree the Laguerre root finder handles (LPC order); [`lpc_roots`]
+/// solves higher orders, up to [`MAX_LPC_ORDER`], by the companion matrix.
 pub const MAX_ROOT_ORDER: usize = 32;
+
+/// Highest LPC order [`burg`] fits and [`lpc_roots`] solves (far above any formant analysis:
+/// the settings allow 32). Above it `burg` returns `false` and `lpc_roots` gives no
+/// candidates, without allocating for the order.
+pub const MAX_LPC_ORDER: usize = 63;
 
 /// One formant candidate of a frame: a complex pole pair of the LPC filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,7 +45,10 @@ pub struct LpcWorkspace {
 }
 
 impl LpcWorkspace {
+    /// Scratch space sized for `order` (capped at [`MAX_LPC_ORDER`]: the buffers grow on
+    /// demand, so an absurd order allocates nothing).
     pub fn new(order: usize) -> Self {
+        let order = order.min(MAX_LPC_ORDER);
         LpcWorkspace {
             forward: Vec::new(),
             backward: Vec::new(),
@@ -69,10 +78,16 @@ impl LpcWorkspace {
 
 /// Burg's method: fit an all-pole model of `order` to `x` (already windowed). Returns `false`
 /// (and leaves no usable coefficients) when the frame carries no energy, e.g. digital silence,
-/// so silent frames give no candidates instead of NaNs.
+/// so silent frames give no candidates instead of NaNs. Also `false` for an order of 0, of
+/// at least `x.len()`, or above [`MAX_LPC_ORDER`].
 pub fn burg(x: &[f64], order: usize, ws: &mut LpcWorkspace) -> bool {
     let n = x.len();
     ws.coefficients.clear();
+    // Checked before the resize: an absurd order must not allocate.
+    if order > MAX_LPC_ORDER {
+        ws.coefficients.push(1.0);
+        return false;
+    }
     ws.coefficients.resize(order + 1, 0.0);
     ws.coefficients[0] = 1.0;
     if n <= order || order == 0 {
@@ -93,11 +108,8 @@ pub fn burg(x: &[f64], order: usize, ws: &mut LpcWorkspace) -> bool {
     // `previous` holds the prediction coefficients d (x[t] ≈ Σ d_i x[t-1-i]).
     ws.previous.clear();
     ws.previous.resize(order + 1, 0.0);
-    let mut d = [0.0f64; 64];
-    let mut d_old = [0.0f64; 64];
-    if order >= d.len() {
-        return false;
-    }
+    let mut d = [0.0f64; MAX_LPC_ORDER + 1];
+    let mut d_old = [0.0f64; MAX_LPC_ORDER + 1];
     for m in 0..order {
         let len = n - 1 - m;
         let (f, b) = (&ws.forward[..len], &ws.backward[..len]);
@@ -192,7 +204,8 @@ pub fn weighted_lpc(x: &[f64], order: usize, m: usize, ws: &mut LpcWorkspace) ->
     let n = x.len();
     let p = order;
     ws.coefficients.clear();
-    ws.coefficients.resize(p + 1, 0.0);
+    // Clamped: an absurd order (refused below) must not allocate.
+    ws.coefficients.resize(p.min(MAX_LPC_ORDER) + 1, 0.0);
     ws.coefficients[0] = 1.0;
     let start = p.max(m);
     if p == 0 || m == 0 || p > WLP_MAX_ORDER || n <= start + p {
@@ -233,7 +246,8 @@ pub fn masked_lpc(x: &[f64], order: usize, weights: &[f64], ws: &mut LpcWorkspac
     let n = x.len();
     let p = order;
     ws.coefficients.clear();
-    ws.coefficients.resize(p + 1, 0.0);
+    // Clamped: an absurd order (refused below) must not allocate.
+    ws.coefficients.resize(p.min(MAX_LPC_ORDER) + 1, 0.0);
     ws.coefficients[0] = 1.0;
     if p == 0 || p > WLP_MAX_ORDER || n <= 2 * p || weights.len() != n {
         return false;
@@ -420,7 +434,8 @@ fn dot4(a: &[f64], b: &[f64]) -> f64 {
 /// with deflation, each polished on the full polynomial (Praat polishes too); if that fails
 /// to converge, from the eigenvalues of the companion matrix (real Schur form, nalgebra).
 /// Roots outside the unit circle are reflected inside (`z -> 1/z*`), as Praat does, since
-/// only stable poles describe resonances.
+/// only stable poles describe resonances. A predictor of order above [`MAX_LPC_ORDER`] (only
+/// possible through [`LpcWorkspace::set_coefficients`]) gives no candidates.
 pub fn lpc_roots(
     ws: &mut LpcWorkspace,
     sample_rate_hz: f64,
@@ -436,17 +451,20 @@ pub fn lpc_roots(
     while order > 0 && a[order] == 0.0 {
         order -= 1;
     }
-    if order < 2 {
+    // Above the cap the companion matrix alone would take order² memory.
+    if !(2..=MAX_LPC_ORDER).contains(&order) {
         return;
     }
     // Laguerre with deflation and polishing (fast, no allocation); the companion-matrix
     // eigenvalues (nalgebra) are the fallback if it does not converge.
-    let mut roots = [Complex64::new(0.0, 0.0); MAX_ROOT_ORDER];
+    // Room for the companion matrix's roots above MAX_ROOT_ORDER too.
+    let mut roots = [Complex64::new(0.0, 0.0); MAX_LPC_ORDER];
     // Consecutive frames have close polynomials: the previous frame's roots (same degree)
     // are good starting points and save most Laguerre iterations. The result is the same
     // set of roots (each is polished on the full polynomial), and deterministic: the
     // previous frame does not depend on how the input was chunked.
-    let warm = (ws.last_order == order).then_some(&ws.last_roots[..order]);
+    // Lazy: `last_roots` holds MAX_ROOT_ORDER roots, and `order` may exceed that.
+    let warm = (ws.last_order == order).then(|| &ws.last_roots[..order]);
     let found = order <= MAX_ROOT_ORDER && laguerre_roots(&a[..=order], warm, &mut roots[..order]);
     if found {
         ws.last_roots[..order].copy_from_slice(&roots[..order]);
@@ -472,7 +490,7 @@ pub fn lpc_roots(
             *slot = Complex64::new(z.re, z.im);
         }
     }
-    let eigenvalues = &roots[..order.min(MAX_ROOT_ORDER)];
+    let eigenvalues = &roots[..order];
     let nyquist_scale = sample_rate_hz / (2.0 * std::f64::consts::PI);
     for z in eigenvalues.iter() {
         if z.im <= 0.0 || !z.re.is_finite() || !z.im.is_finite() {

@@ -52,7 +52,7 @@ use crate::error::compact_number;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-pub use ceiling::{analyse_with_chosen_ceiling, CeilingChoice, CeilingSearch};
+pub use ceiling::{analyse_with_chosen_ceiling, CeilingChoice, CeilingSearch, MAX_CEILINGS};
 pub use formant::{FormantSettings, TrackerSettings, TRACKS};
 pub use labels::{is_vowel, PhoneLabels};
 pub use pitch::PitchSettings;
@@ -103,6 +103,17 @@ pub enum AnalysisError {
     Decode { path: PathBuf, detail: String },
     #[error("{0} has no samples (its data chunk is empty): nothing to analyse")]
     NoSamples(PathBuf),
+    #[error(
+        "{path}: sample {index} is {}, beyond +-{} (samples are normalised to [-1, 1]; \
+         sums of such values overflow)",
+        compact_number(*value),
+        compact_number(MAX_SAMPLE_MAGNITUDE)
+    )]
+    SampleTooLarge {
+        path: PathBuf,
+        index: u64,
+        value: f64,
+    },
     #[error(
         "{path} is {duration_ms:.1} ms long, shorter than one analysis frame: needs at least \
          {needed_ms:.0} ms (twice the {window_ms:.0} ms formant window)"
@@ -355,6 +366,10 @@ pub struct AnalysisSummary {
 /// |x| at or above this counts as clipped.
 pub const CLIP_LEVEL: f64 = 0.999;
 
+/// Largest |sample| [`analyse_samples`] accepts: far beyond any gain mistake, and small
+/// enough that sums of squares over a recording stay finite.
+pub const MAX_SAMPLE_MAGNITUDE: f64 = 1e100;
+
 const BLOCK: usize = 8192;
 
 struct Scan {
@@ -384,7 +399,9 @@ fn scan(path: &Path, channel: ChannelSelect) -> Result<Scan, AnalysisError> {
 
 /// Analyse a WAV file, streaming: `sink` gets every frame in time order as soon as it is
 /// decided, so a long recording is never held in memory. Errors in the file (including
-/// NaN/Inf samples) are reported before the first frame.
+/// NaN/Inf samples, and an empty data chunk) are reported before the first frame. A
+/// recording shorter than one analysis frame gives no frames (see
+/// [`AnalysisSettings::check_duration`]).
 pub fn analyse_wav_streaming<E, F>(
     path: &Path,
     channel: ChannelSelect,
@@ -396,6 +413,10 @@ where
     F: FnMut(&Frame) -> Result<(), E>,
 {
     let info = probe_wav(path)?;
+    // No samples is no recording: an empty track would only fail later, less clearly.
+    if info.frames == 0 {
+        return Err(AnalysisError::NoSamples(path.to_path_buf()).into());
+    }
     let rate = settings.analysis_rate_hz(info.sample_rate_hz)?;
     let scanned = scan(path, channel)?;
     let mut src = WavSource::open(path, channel)?;
@@ -461,7 +482,8 @@ pub fn analyse_wav(
     Ok((track, summary))
 }
 
-/// Analyse mono samples in memory (normalised to [-1, 1]) at `sample_rate_hz`.
+/// Analyse mono samples in memory (normalised to [-1, 1]) at `sample_rate_hz`. An error for
+/// no samples, a NaN or infinite sample, or one beyond [`MAX_SAMPLE_MAGNITUDE`].
 pub fn analyse_samples(
     samples: &[f64],
     sample_rate_hz: u32,
@@ -473,11 +495,24 @@ pub fn analyse_samples(
             rate_hz: sample_rate_hz,
         });
     }
+    if samples.is_empty() {
+        return Err(AnalysisError::Audio(
+            "no samples: nothing to analyse".into(),
+        ));
+    }
     if let Some(k) = samples.iter().position(|x| !x.is_finite()) {
         return Err(AnalysisError::NonFinite {
             path: PathBuf::from("<samples>"),
             frame: k as u64,
             time_s: k as f64 / sample_rate_hz as f64,
+        });
+    }
+    // Finite but huge values overflow the energy sums to inf (then NaN formants).
+    if let Some(k) = samples.iter().position(|x| x.abs() > MAX_SAMPLE_MAGNITUDE) {
+        return Err(AnalysisError::SampleTooLarge {
+            path: PathBuf::from("<samples>"),
+            index: k as u64,
+            value: samples[k],
         });
     }
     let rate = settings.analysis_rate_hz(sample_rate_hz)?;

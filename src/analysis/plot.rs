@@ -156,16 +156,39 @@ pub fn spectrogram_wav(
 
 const COLOURS: [&str; 4] = ["#d62728", "#1f77b4", "#2ca02c", "#ff7f0e"];
 
-/// Render the tracks over the spectrogram (top panel) and F0 (bottom panel) as SVG.
+/// Render the tracks over the spectrogram (top panel) and F0 (bottom panel) as SVG. Any
+/// input gives a valid picture (the fields are public): spectrogram columns without a time,
+/// non-finite cells and times are not drawn, an unusable frequency range draws no
+/// spectrogram, and a note on the top panel says what is missing.
 pub fn render_tracks_svg(spec: &Spectrogram, track: &Track, title: &str) -> String {
+    let mut notes = Vec::new();
     let t_end = track
         .frames
         .last()
         .map(|f| f.time_s)
         .into_iter()
         .chain(spec.times_s.last().copied())
+        .filter(|t| t.is_finite())
         .fold(0.0f64, f64::max)
         + 0.01;
+    let spectrum_ok = spec.max_hz.is_finite() && spec.max_hz > 0.0;
+    if !spectrum_ok {
+        notes.push(format!(
+            "spectrogram range {} Hz: not drawn",
+            crate::error::compact_number(spec.max_hz)
+        ));
+    } else if spec.power_db.iter().all(|c| c.is_empty()) {
+        notes.push("no spectrogram".to_string());
+    } else if spec.power_db.len() != spec.times_s.len() {
+        notes.push(format!(
+            "spectrogram of {} columns for {} times: unmatched columns not drawn",
+            spec.power_db.len(),
+            spec.times_s.len()
+        ));
+    }
+    if track.frames.is_empty() {
+        notes.push("no frames".to_string());
+    }
     let mut svg = Svg::new(900.0, 640.0);
     let top = Panel {
         left: 70.0,
@@ -175,23 +198,31 @@ pub fn render_tracks_svg(spec: &Spectrogram, track: &Track, title: &str) -> Stri
         x_min: 0.0,
         x_max: t_end,
         y_min: 0.0,
-        y_max: spec.max_hz,
+        y_max: if spectrum_ok { spec.max_hz } else { 5000.0 },
     };
     let max_db = spec
         .power_db
         .iter()
         .flatten()
         .copied()
+        .filter(|db| db.is_finite())
         .fold(f64::NEG_INFINITY, f64::max);
-    let row_hz = spec.max_hz / ROWS as f64;
-    for (c, column) in spec.power_db.iter().enumerate() {
-        let t = spec.times_s[c];
-        let half = if spec.times_s.len() > 1 {
-            (spec.times_s[1] - spec.times_s[0]) / 2.0
-        } else {
-            0.005
-        };
+    let half = match spec.times_s.as_slice() {
+        [a, b, ..] if (b - a).is_finite() && b > a => (b - a) / 2.0,
+        _ => 0.005,
+    };
+    // Zip: a column without a time (or a time without a column) is not drawn.
+    let columns = spec.times_s.iter().zip(&spec.power_db);
+    for (&t, column) in columns.filter(|_| spectrum_ok) {
+        if !t.is_finite() {
+            continue;
+        }
+        // Rows span 0..max_hz whatever their number (ROWS from `spectrogram_wav`).
+        let row_hz = spec.max_hz / column.len() as f64;
         for (r, &db) in column.iter().enumerate() {
+            if !db.is_finite() {
+                continue;
+            }
             let level = ((db - max_db + RANGE_DB) / RANGE_DB).clamp(0.0, 1.0);
             if level <= 0.0 {
                 continue;
@@ -206,6 +237,9 @@ pub fn render_tracks_svg(spec: &Spectrogram, track: &Track, title: &str) -> Stri
                 &format!("rgb({g},{g},{g})"),
             );
         }
+    }
+    if !notes.is_empty() {
+        svg.text(top.left + 10.0, top.top + 20.0, 12.0, &notes.join("; "));
     }
     for k in 0..4 {
         let points: Vec<(f64, f64)> = track
