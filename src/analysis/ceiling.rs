@@ -154,6 +154,7 @@ impl CeilingSearch {
 /// The ceiling chosen for a recording, with the roughness of every ceiling tried.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct CeilingChoice {
+    /// The chosen ceiling (Hz), the `max_formant_hz` of the returned track.
     pub max_formant_hz: f64,
     /// (ceiling Hz, roughness), lowest ceiling first; roughness `None` when the track has no
     /// two consecutive voiced frames.

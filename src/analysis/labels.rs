@@ -34,31 +34,54 @@ use super::{Frame, Track, TRACKS};
 /// A problem with a label file.
 #[derive(Debug, thiserror::Error)]
 pub enum LabelError {
+    /// The label file cannot be opened or read.
     #[error("cannot read the labels {path}: {source}")]
     Read {
+        /// The label file.
         path: PathBuf,
+        /// What the operating system reported.
         source: std::io::Error,
     },
+    /// The content is malformed at a line: a bad field, time or order in a `.lab` (or text
+    /// that is not UTF-8), a syntax or consistency error in a TextGrid, or a binary or
+    /// chronological TextGrid.
     #[error("labels {path}, line {line}: {message}")]
     Line {
+        /// The label file.
         path: PathBuf,
+        /// Line number, 1-based (1 for problems of the whole file, e.g. binary TextGrids).
         line: usize,
+        /// What is wrong there.
         message: String,
     },
+    /// A Festival `.lab` without any segment line (only a header, blank or comment lines).
     #[error("labels {0}: no segments (a Festival .lab file has one `END_TIME COLOUR PHONE` line per segment)")]
     NoSegments(PathBuf),
+    /// The three-field lines are `START END LABEL` (HTK, Audacity), not Festival's layout;
+    /// refused rather than read with every phone one segment off.
     #[error(
         "labels {0}: its lines look like `START END LABEL` (HTK, Audacity), not Festival's \
          `END_TIME COLOUR PHONE`; convert it (one line per segment: its end time in seconds, \
          any number, the phone)"
     )]
     StartEndLayout(PathBuf),
+    /// The file is larger than [`MAX_LABEL_BYTES`].
     #[error("labels {path}: larger than {limit_mib} MiB, not a label file")]
-    TooLarge { path: PathBuf, limit_mib: u64 },
+    TooLarge {
+        /// The label file.
+        path: PathBuf,
+        /// The limit, [`MAX_LABEL_BYTES`] in MiB.
+        limit_mib: u64,
+    },
     /// A TextGrid whose phone tier cannot be chosen or holds no labelled interval, or a tier
     /// asked of a file that is not a TextGrid.
     #[error("labels {path}: {message}")]
-    Tier { path: PathBuf, message: String },
+    Tier {
+        /// The label file.
+        path: PathBuf,
+        /// Why, with the file's interval tier names where they help.
+        message: String,
+    },
 }
 
 /// Largest label file read (bytes): an hour of speech has some 50 000 segments, about 1 MB.
@@ -67,7 +90,9 @@ pub const MAX_LABEL_BYTES: u64 = 64 << 20;
 /// One labelled stretch of time, `[start_s, end_s)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Segment {
+    /// Start (s from the start of the recording), inclusive.
     pub start_s: f64,
+    /// End (s), exclusive; `>= start_s`.
     pub end_s: f64,
     /// The phone as written in the file.
     pub phone: String,
@@ -114,6 +139,7 @@ impl Segment {
 /// read from a Festival `.lab`, possibly with gaps (unlabelled stretches) from a TextGrid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhoneLabels {
+    /// The labelled segments, in time order (index 0-based).
     pub segments: Vec<Segment>,
     /// The symbol set of the labels, detected from all of them ([`PhoneSet::detect`]).
     pub phone_set: PhoneSet,
@@ -652,9 +678,13 @@ impl PhoneLabels {
 /// averaged over the central half (which leaves out the transitions into the neighbours).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SegmentFormants {
+    /// The phone as written in the label file.
     pub phone: String,
+    /// Whether the phone is a vowel of the labels' alphabet ([`PhoneLabels::is_vowel`]).
     pub vowel: bool,
+    /// Start of the segment (s), inclusive.
     pub start_s: f64,
+    /// End of the segment (s), exclusive.
     pub end_s: f64,
     /// Voiced frames whose time is inside the segment.
     pub voiced_frames: usize,

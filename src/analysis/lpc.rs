@@ -20,7 +20,9 @@ pub const MAX_LPC_ORDER: usize = 63;
 /// One formant candidate of a frame: a complex pole pair of the LPC filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Candidate {
+    /// Pole frequency (Hz), `θ fs / 2π`.
     pub frequency_hz: f64,
+    /// -3 dB bandwidth (Hz), `-ln(r) fs / π`.
     pub bandwidth_hz: f64,
 }
 

@@ -61,46 +61,100 @@ pub use wav::{probe_wav, AudioInfo, ChannelSelect, SampleKind, WavSource};
 /// Errors of the analysis layer.
 #[derive(Debug, thiserror::Error)]
 pub enum AnalysisError {
+    /// Samples given in memory cannot be analysed (none were given, [`analyse_samples`]).
     #[error("cannot use audio: {0}")]
     Audio(String),
+    /// The WAV file cannot be opened (missing, no permission): its metadata or its opening
+    /// failed.
     #[error("cannot open {path}: {source}")]
     Open {
+        /// The file.
         path: PathBuf,
+        /// What the operating system reported.
         source: std::io::Error,
     },
+    /// Reading or seeking in the opened WAV file failed (header chunks, start of the data).
     #[error("cannot read {path}: {source}")]
     Read {
+        /// The file.
         path: PathBuf,
+        /// What the operating system reported.
         source: std::io::Error,
     },
+    /// The path given as a WAV file is a directory.
     #[error("{0} is a directory, not a WAV file")]
     IsDirectory(PathBuf),
+    /// The WAV file has 0 bytes.
     #[error("{0} is empty (0 bytes), not a WAV file")]
     Empty(PathBuf),
     #[error("{path} is not a usable WAV file: {reason}")]
-    NotWav { path: PathBuf, reason: String },
+    /// Not a (well-formed) WAV file: no RIFF/WAVE header, missing or misordered fmt/data
+    /// chunks, an inconsistent fmt chunk, 0 or more than [`wav::MAX_CHANNELS`] channels, or
+    /// not a regular file (a pipe or a device).
+    NotWav {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, for the message.
+        reason: String,
+    },
     #[error("{path} is truncated: {detail}")]
-    Truncated { path: PathBuf, detail: String },
+    /// A chunk (fmt, data or another) declares more bytes than the file holds.
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// Which chunk, declared and available sizes.
+        detail: String,
+    },
     #[error("{path}: unsupported WAV: {detail}")]
-    Unsupported { path: PathBuf, detail: String },
+    /// A valid WAV the reader does not handle: RF64, a compressed or unknown format tag,
+    /// float other than 32-bit, integer other than 8/16/24/32-bit, a fmt chunk over 4096 bytes.
+    Unsupported {
+        /// The file.
+        path: PathBuf,
+        /// What is unsupported.
+        detail: String,
+    },
     #[error("{path}: sample rate {rate_hz} Hz is outside the supported 8000-192000 Hz")]
-    SampleRate { path: PathBuf, rate_hz: u32 },
+    /// The sample rate is outside [`wav::MIN_SAMPLE_RATE_HZ`]..=[`wav::MAX_SAMPLE_RATE_HZ`]
+    /// (from a WAV header, or given to [`analyse_samples`]).
+    SampleRate {
+        /// The file (`<samples>` for samples in memory).
+        path: PathBuf,
+        /// The rejected rate (Hz).
+        rate_hz: u32,
+    },
     #[error(
         "{path}: channel {channel} does not exist (the file has {channels}; channels are numbered from 0)"
     )]
+    /// [`ChannelSelect::Index`] names a channel the file does not have.
     Channel {
+        /// The file.
         path: PathBuf,
+        /// The channel asked for (0-based).
         channel: u16,
+        /// How many channels the file has.
         channels: u16,
     },
     #[error("{path}: sample frame {frame} (t = {time_s:.6} s) is NaN or infinite")]
+    /// A sample is NaN or infinite (a float WAV, or samples in memory); reported before any
+    /// frame is produced.
     NonFinite {
+        /// The file (`<samples>` for samples in memory).
         path: PathBuf,
+        /// Index of the offending sample frame (0-based, per channel).
         frame: u64,
+        /// Its time (s from the start).
         time_s: f64,
     },
     #[error("{path}: cannot decode samples: {detail}")]
-    Decode { path: PathBuf, detail: String },
+    /// The sample data ended early while being decoded (the file shrank after it was opened).
+    Decode {
+        /// The file.
+        path: PathBuf,
+        /// The underlying read error.
+        detail: String,
+    },
+    /// The WAV's data chunk holds no whole sample frame.
     #[error("{0} has no samples (its data chunk is empty): nothing to analyse")]
     NoSamples(PathBuf),
     #[error(
@@ -109,25 +163,39 @@ pub enum AnalysisError {
         compact_number(*value),
         compact_number(MAX_SAMPLE_MAGNITUDE)
     )]
+    /// A sample given to [`analyse_samples`] exceeds [`MAX_SAMPLE_MAGNITUDE`] in magnitude.
     SampleTooLarge {
+        /// `<samples>`.
         path: PathBuf,
+        /// Index of the first such sample (0-based).
         index: u64,
+        /// Its value.
         value: f64,
     },
     #[error(
         "{path} is {duration_ms:.1} ms long, shorter than one analysis frame: needs at least \
          {needed_ms:.0} ms (twice the {window_ms:.0} ms formant window)"
     )]
+    /// The recording is shorter than one analysis frame
+    /// ([`AnalysisSettings::check_duration`]).
     TooShort {
+        /// The file.
         path: PathBuf,
+        /// Its duration (ms).
         duration_ms: f64,
+        /// The shortest usable duration (ms), [`AnalysisSettings::min_duration_s`].
         needed_ms: f64,
+        /// The formant window length `L` (ms); the frame needs `2 L`.
         window_ms: f64,
     },
+    /// Settings out of range ([`AnalysisSettings::validate`],
+    /// [`CeilingSearch::validate`]), or a max formant above the recording's Nyquist frequency.
     #[error("invalid analysis settings: {0}")]
     InvalidSettings(String),
+    /// A phone-label file could not be read ([`labels::LabelError`]).
     #[error(transparent)]
     Labels(#[from] labels::LabelError),
+    /// The resampler to the analysis rate could not be built or failed (rubato's message).
     #[error("resampling failed: {0}")]
     Resample(String),
 }
@@ -150,6 +218,7 @@ pub struct Frame {
 /// Formant and F0 tracks of a recording, one [`Frame`] per time step.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct Track {
+    /// The frames in time order (index 0-based), one per `formant.time_step_s`.
     pub frames: Vec<Frame>,
 }
 
@@ -163,7 +232,9 @@ impl Track {
 /// All settings of the analysis.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AnalysisSettings {
+    /// LPC formant analysis and tracker.
     pub formant: FormantSettings,
+    /// F0 and voicing analysis.
     pub pitch: PitchSettings,
 }
 
@@ -352,14 +423,18 @@ impl AnalysisSettings {
 /// Facts about an analysed recording besides the frames.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct AnalysisSummary {
+    /// The WAV header: input rate, channels, sample format, length.
     pub audio: AudioInfo,
+    /// The rate the input was resampled to and analysed at (Hz), `round(2 * max_formant_hz)`.
     pub analysis_rate_hz: u32,
     /// Peak absolute sample value of the analysed (mono) signal.
     pub peak: f64,
     /// Fraction of samples at or beyond 0.999 full scale: a clipping indicator. Clipped
     /// audio is analysed anyway; formants of clipped stretches are less reliable.
     pub clipped_fraction: f64,
+    /// Number of analysis frames produced.
     pub frames: usize,
+    /// Number of those that are voiced.
     pub voiced_frames: usize,
 }
 

@@ -67,7 +67,9 @@ impl Default for PitchSettings {
 /// One voiced candidate: F0 and strength (octave cost included).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PitchCandidate {
+    /// F0 of the autocorrelation peak (Hz; lag parabolically interpolated).
     pub f0_hz: f64,
+    /// Normalised autocorrelation at the peak plus `octave_cost * log2(f0_hz / f0_min_hz)`.
     pub strength: f64,
 }
 

@@ -26,8 +26,12 @@ pub const RANGE_DB: f64 = 60.0;
 /// A coarse spectrogram: `power[column][row]` in dB, rows from 0 Hz to `max_hz`.
 #[derive(Debug, Clone)]
 pub struct Spectrogram {
+    /// Centre time of each column (s).
     pub times_s: Vec<f64>,
+    /// Top of the frequency axis (Hz): the analysis rate's Nyquist frequency.
     pub max_hz: f64,
+    /// Power per column and row (dB, `10 log10` of the summed FFT bin power, not normalised);
+    /// [`ROWS`] equal-width rows from 0 Hz up.
     pub power_db: Vec<Vec<f64>>,
 }
 

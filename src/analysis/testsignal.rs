@@ -13,7 +13,9 @@ use std::f64::consts::PI;
 /// Formants and bandwidths of a vowel (Hz).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct VowelSpec {
+    /// F1-F4 (Hz).
     pub formants_hz: [f64; 4],
+    /// -3 dB bandwidths of F1-F4 (Hz).
     pub bandwidths_hz: [f64; 4],
 }
 

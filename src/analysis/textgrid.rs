@@ -23,31 +23,42 @@ use super::labels::LabelError;
 /// One interval of an interval tier.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Interval {
+    /// Start (s, the interval's xmin).
     pub start_s: f64,
+    /// End (s, xmax); not before `start_s`.
     pub end_s: f64,
+    /// The label as written (quotes undone, not trimmed); empty for an unlabelled stretch.
     pub text: String,
 }
 
 /// One point of a point tier (Praat's `TextTier`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Point {
+    /// Time of the point (s).
     pub time_s: f64,
+    /// The point's label as written.
     pub mark: String,
 }
 
 /// What a tier holds.
 #[derive(Debug, Clone, PartialEq)]
 pub enum TierContent {
+    /// An `IntervalTier`: intervals in time order, not overlapping.
     Intervals(Vec<Interval>),
+    /// A `TextTier`: points in file order.
     Points(Vec<Point>),
 }
 
 /// A named tier.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tier {
+    /// The tier's name as written (e.g. `phones`, `words`).
     pub name: String,
+    /// Start of the tier's time domain (s, its xmin).
     pub start_s: f64,
+    /// End of the tier's time domain (s, its xmax).
     pub end_s: f64,
+    /// Its intervals or points.
     pub content: TierContent,
 }
 
@@ -64,8 +75,11 @@ impl Tier {
 /// A parsed TextGrid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TextGrid {
+    /// Start of the TextGrid's time domain (s, its xmin).
     pub start_s: f64,
+    /// End of its time domain (s, xmax); not before `start_s`.
     pub end_s: f64,
+    /// The tiers in file order (empty when the file has `<absent>` tiers).
     pub tiers: Vec<Tier>,
 }
 

@@ -27,6 +27,7 @@ pub struct FixedLagViterbi {
 }
 
 impl FixedLagViterbi {
+    /// A decoder that decides each frame `lag` frames later (at least 1).
     pub fn new(lag: usize) -> Self {
         FixedLagViterbi {
             lag: lag.max(1),

@@ -20,8 +20,9 @@ use std::path::{Path, PathBuf};
 
 use super::AnalysisError;
 
-/// Lowest and highest sample rates accepted (Hz).
+/// Lowest sample rate accepted (Hz).
 pub const MIN_SAMPLE_RATE_HZ: u32 = 8_000;
+/// Highest sample rate accepted (Hz).
 pub const MAX_SAMPLE_RATE_HZ: u32 = 192_000;
 /// The data-chunk size a streaming writer leaves when it cannot seek back to fill it in
 /// (0xFFFFFFFF): the data runs to the end of the file.
@@ -32,16 +33,22 @@ pub const MAX_CHANNELS: u16 = 256;
 /// Integer PCM or IEEE float samples.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum SampleKind {
+    /// Integer PCM: 8-bit unsigned, 16/24/32-bit signed.
     Int,
+    /// 32-bit IEEE float.
     Float,
 }
 
 /// What a WAV file holds, from its validated header.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct AudioInfo {
+    /// Sample rate of the file (Hz), within [`MIN_SAMPLE_RATE_HZ`]..=[`MAX_SAMPLE_RATE_HZ`].
     pub sample_rate_hz: u32,
+    /// Number of channels, 1 to [`MAX_CHANNELS`].
     pub channels: u16,
+    /// Bits per sample: 8, 16, 24 or 32 (integer), 32 (float).
     pub bits_per_sample: u16,
+    /// Integer PCM or float.
     pub sample_kind: SampleKind,
     /// Sample frames (samples per channel).
     pub frames: u64,
@@ -50,6 +57,7 @@ pub struct AudioInfo {
 }
 
 impl AudioInfo {
+    /// Duration of the recording (s): sample frames over the sample rate.
     pub fn duration_s(&self) -> f64 {
         self.frames as f64 / self.sample_rate_hz as f64
     }
@@ -394,6 +402,7 @@ impl WavSource {
         })
     }
 
+    /// The validated header of the file.
     pub fn info(&self) -> &AudioInfo {
         &self.info
     }
