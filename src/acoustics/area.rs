@@ -34,6 +34,8 @@ pub struct Section {
 }
 
 impl Section {
+    /// A section of `length_cm` (cm) and `area_cm2` (cm²), unchecked: the bounds are
+    /// enforced when it goes into an [`AreaFunction`] ([`AreaFunction::new`]).
     pub fn new(length_cm: f64, area_cm2: f64) -> Section {
         Section {
             length_cm,

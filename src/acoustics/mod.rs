@@ -61,54 +61,114 @@ pub use transfer::{
 /// Errors of the acoustics layer.
 #[derive(Debug, thiserror::Error)]
 pub enum AcousticsError {
+    /// An invalid area function, with the reason. Not produced by vtinv itself at present: its
+    /// validating constructors report the specific variants below.
     #[error("invalid area function: {0}")]
     AreaFunction(String),
+    /// No sections: an area function or side branch with none, or CSV text without a section
+    /// row. The string names what is empty.
     #[error("empty {0}")]
     Empty(String),
+    /// [`AcousticsError::Empty`] for a file: [`AreaFunction::read_csv`] found no section row.
     #[error("{path}: empty {what}")]
-    EmptyFile { path: PathBuf, what: String },
+    EmptyFile {
+        /// The file read.
+        path: PathBuf,
+        /// What is empty (e.g. `area function (no sections in the CSV)`).
+        what: String,
+    },
+    /// A section length outside (0, [`MAX_SECTION_LENGTH_CM`]] cm, or not finite.
     #[error(
         "invalid {what}: section {section} has length {} cm (must be in (0, {max}] cm)",
         crate::error::compact_number(*value),
         max = area::MAX_SECTION_LENGTH_CM
     )]
     InvalidLength {
+        /// `area function` or `side branch <index>`.
         what: String,
+        /// 0-based index of the section (glottis first; for a branch, its opening first).
         section: usize,
+        /// The length given (cm): not finite, <= 0 or above the bound.
         value: f64,
     },
+    /// A section area outside [0, [`MAX_SECTION_AREA_CM2`]] cm², or not finite.
     #[error(
         "invalid {what}: section {section} has area {} cm^2 (must be in [0, {max}] cm^2)",
         crate::error::compact_number(*value),
         max = area::MAX_SECTION_AREA_CM2
     )]
     InvalidArea {
+        /// `area function` or `side branch <index>`.
         what: String,
+        /// 0-based index of the section (glottis first; for a branch, its opening first).
         section: usize,
+        /// The area given (cm²): not finite, negative or above the bound.
         value: f64,
     },
+    /// More than [`MAX_SECTIONS`] sections (checked before anything is allocated).
     #[error("invalid {what}: {count} sections (at most {max})", max = area::MAX_SECTIONS)]
-    TooManySections { what: String, count: usize },
+    TooManySections {
+        /// `area function` or `side branch <index>`.
+        what: String,
+        /// The number of sections asked for.
+        count: usize,
+    },
+    /// A total length of the sections above [`MAX_TRACT_LENGTH_CM`].
     #[error(
         "invalid {what}: total length {} cm (at most {max} cm)",
         crate::error::compact_number(*length_cm),
         max = area::MAX_TRACT_LENGTH_CM
     )]
-    TooLong { what: String, length_cm: f64 },
+    TooLong {
+        /// `area function` or `side branch <index>`.
+        what: String,
+        /// The total length of the sections given (cm).
+        length_cm: f64,
+    },
+    /// A side branch whose position is not finite or outside `[0, total length)` of the main
+    /// tract ([`AreaFunction::with_side_branch`]; bad branch sections give the section
+    /// variants above, with `what` = `side branch <index>`).
     #[error("invalid side branch {index}: {message}")]
-    SideBranch { index: usize, message: String },
-    #[error("line {line}: {message}")]
-    Csv { line: usize, message: String },
-    #[error("{path}: line {line}: {message}")]
-    CsvFile {
-        path: PathBuf,
-        line: usize,
+    SideBranch {
+        /// 0-based index the branch would have among the area function's side branches.
+        index: usize,
+        /// What is wrong with it.
         message: String,
     },
+    /// A malformed or out-of-range row in the text given to [`AreaFunction::from_csv_str`] or
+    /// [`AreaFunction::parse_vowel_table`].
+    #[error("line {line}: {message}")]
+    Csv {
+        /// 1-based line number in the text.
+        line: usize,
+        /// What is wrong with the row.
+        message: String,
+    },
+    /// [`AcousticsError::Csv`] for a file, from [`AreaFunction::read_csv`].
+    #[error("{path}: line {line}: {message}")]
+    CsvFile {
+        /// The file read.
+        path: PathBuf,
+        /// 1-based line number in the file.
+        line: usize,
+        /// What is wrong with the row.
+        message: String,
+    },
+    /// Settings or arguments out of range: a failed `validate` of [`TransferSettings`],
+    /// [`FormantSettings`] or [`SynthesisSettings`], a bad resample count, spectrum range or
+    /// frequency, or a side branch given to [`lossless_resonances`]. The string names the value.
     #[error("invalid acoustics settings: {0}")]
     InvalidSettings(String),
+    /// Unusable input of [`synthesize`] or [`F0Contour::new`]: no area-function frames, times
+    /// not finite or not strictly increasing, a duration outside 0 to 3600 s, an empty contour.
     #[error("invalid synthesis input: {0}")]
     Synthesis(String),
+    /// [`encode_wav`] or [`write_wav`] could not encode: sample rate 0 Hz or an encoder error.
     #[error("cannot encode WAV {path}: {message}")]
-    Wav { path: PathBuf, message: String },
+    Wav {
+        /// The WAV file the bytes are for.
+        path: PathBuf,
+        /// Why encoding failed.
+        message: String,
+    },
 }

@@ -173,6 +173,9 @@ impl Default for SynthesisSettings {
 }
 
 impl SynthesisSettings {
+    /// [`AcousticsError::InvalidSettings`] unless `sample_rate_hz` is 1000 to 384 000 Hz, `gain`
+    /// finite, `max_length_error` in (1e-4, 0.5], other reals finite > 0, source flows finite,
+    /// `open_quotient` in (0, 1], `speed_quotient` > 0, `aspiration` >= 0; `wall` unchecked.
     pub fn validate(&self) -> Result<(), AcousticsError> {
         let bad = |m: String| Err(AcousticsError::InvalidSettings(m));
         if !(1000..=384_000).contains(&self.sample_rate_hz) {
@@ -829,6 +832,8 @@ pub struct F0Contour {
 }
 
 impl F0Contour {
+    /// `f0_hz` (Hz) at all times (`<= 0`: unvoiced throughout). Unchecked, unlike
+    /// [`F0Contour::new`].
     pub fn constant(f0_hz: f64) -> F0Contour {
         F0Contour {
             points: vec![(0.0, f0_hz)],
@@ -850,6 +855,8 @@ impl F0Contour {
         Ok(F0Contour { points })
     }
 
+    /// F0 (Hz) at time `t` (s): linear between the points, the first (last) point's value
+    /// before (after) them.
     pub fn at(&self, t: f64) -> f64 {
         let p = &self.points;
         if t <= p[0].0 {

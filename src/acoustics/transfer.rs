@@ -136,7 +136,13 @@ pub enum Glottis {
     /// Flow source with a glottal impedance `resistance + j omega inertance` in parallel
     /// (acoustic ohms dyne s/cm^5 and acoustic mass g/cm^4), e.g. Flanagan's linearised
     /// glottis `R_g ~ 12 mu d l^2 / A_g^3 + 0.875 rho U / (2 A_g^2)`, `L_g = rho d / A_g`.
-    Impedance { resistance: f64, inertance: f64 },
+    Impedance {
+        /// Glottal resistance `R_g` (acoustic ohms, dyne s/cm^5), finite and >= 0.
+        resistance: f64,
+        /// Glottal inertance `L_g` (acoustic mass, g/cm^4), finite and >= 0; `R_g` and `L_g`
+        /// must not both be 0 ([`TransferSettings::validate`]).
+        inertance: f64,
+    },
 }
 
 /// Settings of the frequency-domain model.
@@ -233,6 +239,9 @@ impl Default for FormantSettings {
 }
 
 impl FormantSettings {
+    /// [`AcousticsError::InvalidSettings`] unless `max_freq_hz` is in (0, 1e6] Hz,
+    /// `grid_points` 8 to 1 000 000, `min_freq_hz` in [0, `max_freq_hz`) and `max_formants`
+    /// 1 to [`MAX_FORMANTS`].
     pub fn validate(&self) -> Result<(), AcousticsError> {
         if !(self.max_freq_hz.is_finite() && self.max_freq_hz > 0.0 && self.max_freq_hz <= 1.0e6) {
             return Err(AcousticsError::InvalidSettings(format!(
@@ -279,15 +288,19 @@ impl Formants {
     pub fn none() -> Formants {
         Formants::default()
     }
+    /// Formant frequencies F1, F2, ... (Hz), lowest first; [`Formants::len`] of them.
     pub fn frequencies(&self) -> &[f64] {
         &self.frequencies[..self.count]
     }
+    /// -3 dB bandwidths (Hz), one per entry of [`Formants::frequencies`], in the same order.
     pub fn bandwidths(&self) -> &[f64] {
         &self.bandwidths[..self.count]
     }
+    /// Number of formants found, 0 to [`MAX_FORMANTS`].
     pub fn len(&self) -> usize {
         self.count
     }
+    /// True if no formant was found (e.g. a closed tract).
     pub fn is_empty(&self) -> bool {
         self.count == 0
     }
@@ -303,6 +316,8 @@ impl Formants {
 /// `H(f)` sampled at some frequencies.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Spectrum {
+    /// Frequencies (Hz), one per entry of `h`; from [`spectrum`], evenly spaced from 0 to
+    /// its `max_freq_hz`.
     pub freqs_hz: Vec<f64>,
     /// `U_lips / U_glottis`.
     pub h: Vec<Complex64>,
@@ -497,6 +512,8 @@ pub struct FormantSolver {
 }
 
 impl FormantSolver {
+    /// A solver with its coarse frequency grid built for `formant_settings`. Errors
+    /// ([`AcousticsError::InvalidSettings`]) if either settings fail their `validate`.
     pub fn new(
         settings: TransferSettings,
         formant_settings: FormantSettings,
@@ -534,10 +551,12 @@ impl FormantSolver {
         })
     }
 
+    /// The transfer-function settings it was built with.
     pub fn settings(&self) -> &TransferSettings {
         &self.settings
     }
 
+    /// The formant-search settings it was built with.
     pub fn formant_settings(&self) -> &FormantSettings {
         &self.formant_settings
     }
