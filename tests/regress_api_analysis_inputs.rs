@@ -361,3 +361,26 @@ fn degenerate_spectrograms_and_tracks_still_render() {
     let svg = render_tracks_svg(&spectrograms[1], &empty_track, "t");
     assert!(svg.contains("no frames"), "{svg}");
 }
+
+#[test]
+fn synthesis_settings_check_their_wall_parameters() {
+    use vtinv::acoustics::{SynthesisSettings, WallParameters};
+    assert!(SynthesisSettings::default().validate().is_ok());
+    for wall in [
+        WallParameters {
+            mass: f64::NAN,
+            ..Default::default()
+        },
+        WallParameters {
+            stiffness: -1.0,
+            ..Default::default()
+        },
+    ] {
+        let settings = SynthesisSettings {
+            wall,
+            ..Default::default()
+        };
+        let e = settings.validate().unwrap_err().to_string();
+        assert!(e.contains("wall parameters"), "{e}");
+    }
+}

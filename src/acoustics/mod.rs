@@ -61,10 +61,6 @@ pub use transfer::{
 /// Errors of the acoustics layer.
 #[derive(Debug, thiserror::Error)]
 pub enum AcousticsError {
-    /// An invalid area function, with the reason. Not produced by vtinv itself at present: its
-    /// validating constructors report the specific variants below.
-    #[error("invalid area function: {0}")]
-    AreaFunction(String),
     /// No sections: an area function or side branch with none, or CSV text without a section
     /// row. The string names what is empty.
     #[error("empty {0}")]

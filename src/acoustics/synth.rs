@@ -175,8 +175,10 @@ impl Default for SynthesisSettings {
 impl SynthesisSettings {
     /// [`AcousticsError::InvalidSettings`] unless `sample_rate_hz` is 1000 to 384 000 Hz, `gain`
     /// finite, `max_length_error` in (1e-4, 0.5], other reals finite > 0, source flows finite,
-    /// `open_quotient` in (0, 1], `speed_quotient` > 0, `aspiration` >= 0; `wall` unchecked.
+    /// `open_quotient` in (0, 1], `speed_quotient` > 0, `aspiration` >= 0, and `wall` as
+    /// [`super::WallParameters::validate`] (read only with `wall_vibration`, checked always).
     pub fn validate(&self) -> Result<(), AcousticsError> {
+        self.wall.validate()?;
         let bad = |m: String| Err(AcousticsError::InvalidSettings(m));
         if !(1000..=384_000).contains(&self.sample_rate_hz) {
             return bad(format!(

@@ -128,6 +128,26 @@ impl Default for WallParameters {
     }
 }
 
+impl WallParameters {
+    /// [`AcousticsError::InvalidSettings`] unless every value is finite, `mass` > 0 and
+    /// `resistance`, `stiffness` >= 0.
+    pub fn validate(&self) -> Result<(), AcousticsError> {
+        let ok = self.mass.is_finite()
+            && self.mass > 0.0
+            && self.resistance.is_finite()
+            && self.resistance >= 0.0
+            && self.stiffness.is_finite()
+            && self.stiffness >= 0.0;
+        if ok {
+            Ok(())
+        } else {
+            Err(AcousticsError::InvalidSettings(format!(
+                "wall parameters must be finite, mass > 0, resistance and stiffness >= 0: {self:?}"
+            )))
+        }
+    }
+}
+
 /// The glottal termination of the tract.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Glottis {
@@ -178,18 +198,7 @@ impl TransferSettings {
 
     /// Check that the parameters are finite and physically meaningful.
     pub fn validate(&self) -> Result<(), AcousticsError> {
-        let w = &self.wall;
-        let ok = w.mass.is_finite()
-            && w.mass > 0.0
-            && w.resistance.is_finite()
-            && w.resistance >= 0.0
-            && w.stiffness.is_finite()
-            && w.stiffness >= 0.0;
-        if !ok {
-            return Err(AcousticsError::InvalidSettings(format!(
-                "wall parameters must be finite, mass > 0, resistance and stiffness >= 0: {w:?}"
-            )));
-        }
+        self.wall.validate()?;
         if let Glottis::Impedance {
             resistance,
             inertance,
