@@ -34,6 +34,9 @@
 //! outcomes that are not input errors (e.g. a static solve that stopped at its iteration limit)
 //! are reported as status enums, not as `Err`.
 
+// Every public item is documented; CI's `RUSTDOCFLAGS="-D warnings" cargo doc` turns a
+// missing doc into a failure.
+#![warn(missing_docs)]
 // Numerical code: `!(a > b)` is the NaN-rejecting comparison, on purpose, and index loops over
 // parallel arrays read closer to the formulas than iterator chains.
 #![allow(
