@@ -31,6 +31,7 @@
 use super::format::{encode_record, validate_layout, CodebookHeader};
 use super::sampling::Sampler;
 use super::{CodebookError, EntryData, EntryLayout, Flags, ForwardModel, SamplingSpec};
+use crate::error::compact_number;
 use crate::io::IoError;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -86,8 +87,13 @@ impl Shard {
     }
 
     /// Entries owned by this shard in a build of `n_total` entries evaluated in groups of
-    /// `group` (`>= 1`): whole groups only, so no group is split between shards.
+    /// `group` (`>= 1`): whole groups only, so no group is split between shards. A shard
+    /// that [`Shard::new`] refuses (`count` 0, `index >= count`) owns none
+    /// (`n_total..n_total`).
     pub fn range_grouped(&self, n_total: u64, group: u64) -> Range<u64> {
+        if self.index >= self.count {
+            return n_total..n_total;
+        }
         let group = group.max(1);
         let n_groups = n_total.div_ceil(group);
         let f = |i: u32| {
@@ -464,6 +470,15 @@ pub fn build<M: ForwardModel + ?Sized>(
     spec.validate(layout.muscle_names.len())?;
     if opts.chunk_size == 0 {
         return Err(CodebookError::Spec("chunk size must be at least 1".into()));
+    }
+    // A build holds at most 2^32 - 1 entries (see `Sampler::new`), and a journal record
+    // counts its entries in a u32; a larger chunk would overflow the chunk arithmetic.
+    if opts.chunk_size as u64 > u32::MAX as u64 {
+        return Err(CodebookError::Spec(format!(
+            "chunk_size is {} entries, allowed 1 to {}",
+            compact_number(opts.chunk_size as f64),
+            u32::MAX
+        )));
     }
     let sampler = Sampler::new(spec, opts.seed, opts.n_entries)?;
     let group = model.group_size() as u64;

@@ -33,6 +33,7 @@ use super::score::{
 };
 use super::xrmb::{Pellet, PelletTrack, Point, Txy};
 use super::EvalError;
+use crate::error::compact_number;
 use serde::{Deserialize, Serialize};
 
 /// A 2-D similarity transform `p ↦ scale·R(rotation)·p + translation` (cm).
@@ -221,9 +222,11 @@ pub fn resample_polyline(poly: &[Point], n: usize) -> Vec<Point> {
 /// Settings of [`align_palate`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct AlignSettings {
-    /// Arc-length samples per outline (default 64).
+    /// Arc-length samples per outline (default 64; fewer than 3 count as 3; at most
+    /// [`MAX_RESAMPLE_POINTS`]).
     pub resample_points: usize,
-    /// ICP iterations at most (default 100; 0 = arc-length fit only).
+    /// ICP iterations at most (default 100; 0 = arc-length fit only; at most
+    /// [`MAX_ICP_ITERATIONS`]).
     pub max_iterations: usize,
     /// Convergence: largest move of a transformed model point between iterations, cm
     /// (default 1e-5, i.e. 0.1 µm).
@@ -297,6 +300,13 @@ pub const SCALE_RANGE: [f64; 2] = [0.5, 2.0];
 /// the occlusal-plane frame; a palate turned further is another kind of file or a mirror.
 pub const MAX_ROTATION_DEG: f64 = 30.0;
 
+/// Most arc-length samples per outline in [`AlignSettings::resample_points`] (a palate trace
+/// has at most about 50 points; more samples only cost time and memory).
+pub const MAX_RESAMPLE_POINTS: usize = 10_000;
+/// Most ICP iterations in [`AlignSettings::max_iterations`] (the fit converges in tens; with
+/// a tolerance it never meets, the limit is what stops it).
+pub const MAX_ICP_ITERATIONS: usize = 10_000;
+
 /// Fit the similarity from the model palate (polyline, cm, model frame) to the recorded palate
 /// outline (`PAL.DAT`, cm), optionally with the model's posterior pharyngeal wall (polyline)
 /// and the recorded `PHA.DAT` points. See the module documentation for the method.
@@ -306,6 +316,25 @@ pub fn align_palate(
     pharynx: Option<(&[Point], &[Point])>,
     settings: &AlignSettings,
 ) -> Result<Alignment, EvalError> {
+    for (field, value, max) in [
+        (
+            "resample_points",
+            settings.resample_points,
+            MAX_RESAMPLE_POINTS,
+        ),
+        (
+            "max_iterations",
+            settings.max_iterations,
+            MAX_ICP_ITERATIONS,
+        ),
+    ] {
+        if value > max {
+            return Err(EvalError::Alignment(format!(
+                "settings: {field} is {}, allowed 0 to {max}",
+                compact_number(value as f64)
+            )));
+        }
+    }
     check_outline("model palate", model_palate)?;
     check_outline("recorded palate", recorded_palate)?;
     if let Some((wall, pha)) = pharynx {

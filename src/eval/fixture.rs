@@ -13,6 +13,7 @@ use super::xrmb::{
 };
 use super::EvalError;
 use crate::codebook::sampling::SplitMix64;
+use crate::error::compact_number;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -63,20 +64,38 @@ pub struct FixturePaths {
 
 /// The ticks of the XRMB frame clock (every `interval_us`, from `start_us` or else from the
 /// first multiple of the interval at or after `t0_s`) up to `t1_s`: (first tick in us, count);
-/// `None` when the span holds no tick.
+/// `None` when the span holds no tick, and when there is no clock: `interval_us` not positive,
+/// or a first tick beyond the 64-bit microsecond range. A count beyond `usize` saturates.
 pub fn xrmb_clock(
     t0_s: f64,
     t1_s: f64,
     interval_us: i64,
     start_us: Option<i64>,
 ) -> Option<(i64, usize)> {
-    let start =
-        start_us.unwrap_or_else(|| ((t0_s * 1e6 / interval_us as f64).ceil() as i64) * interval_us);
+    if interval_us <= 0 {
+        return None;
+    }
+    let iv = interval_us as i128;
+    let start = match start_us {
+        Some(s) => s,
+        None => {
+            i64::try_from(((t0_s * 1e6 / interval_us as f64).ceil() as i64) as i128 * iv).ok()?
+        }
+    };
     let end_us = (t1_s * 1e6).floor() as i64;
-    (end_us >= start).then(|| (start, ((end_us - start) / interval_us + 1) as usize))
+    (end_us >= start).then(|| {
+        let n = (end_us as i128 - start as i128) / iv + 1;
+        (start, usize::try_from(n).unwrap_or(usize::MAX))
+    })
 }
 
-/// Sample trajectories at XRMB frame times, with missing data as configured.
+/// Most frames [`synth_txy`] writes: 10 million, 19 hours at the XRMB frame interval (a
+/// released task lasts seconds). More means times in other units than seconds, or a
+/// `start_us` far from the trajectories, and would allocate gigabytes.
+pub const MAX_FIXTURE_FRAMES: usize = 10_000_000;
+
+/// Sample trajectories at XRMB frame times, with missing data as configured. Refuses more
+/// than [`MAX_FIXTURE_FRAMES`] frames.
 pub fn synth_txy(tracks: &[PelletTrack], opts: &FixtureOptions) -> Result<Txy, EvalError> {
     let bad = |m: String| Err(EvalError::Xrmb(m));
     if opts.frame_interval_us <= 0 {
@@ -105,6 +124,17 @@ pub fn synth_txy(tracks: &[PelletTrack], opts: &FixtureOptions) -> Result<Txy, E
     let Some((start, n)) = xrmb_clock(t0, t1, iv, opts.start_us) else {
         return bad("trajectories end before the first frame".into());
     };
+    if n > MAX_FIXTURE_FRAMES {
+        return bad(format!(
+            "{} frames of {iv} us from {} us to {} s (trajectories from {} s): at most \
+             {MAX_FIXTURE_FRAMES} are written (are the times in seconds, and start_us near \
+             them?)",
+            compact_number(n as f64),
+            compact_number(start as f64),
+            compact_number(t1),
+            compact_number(t0)
+        ));
+    }
     let times_us: Vec<i64> = (0..n as i64).map(|k| start + k * iv).collect();
     let times_s: Vec<f64> = times_us.iter().map(|&t| t as f64 * 1e-6).collect();
     let mut frames = vec![[None; 8]; n];
@@ -115,7 +145,7 @@ pub fn synth_txy(tracks: &[PelletTrack], opts: &FixtureOptions) -> Result<Txy, E
         }
     }
     for (k, f) in frames.iter_mut().enumerate() {
-        if k < opts.leading_missing || k + opts.trailing_missing >= n {
+        if k < opts.leading_missing || k >= n.saturating_sub(opts.trailing_missing) {
             *f = [None; 8];
             continue;
         }

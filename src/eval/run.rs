@@ -84,19 +84,19 @@ fn tracks_from_points(
 }
 
 /// The midsagittal upper tongue surface (cm) of a configuration: the outer ring of the
-/// midsagittal plane, one node per ray.
+/// midsagittal plane, one node per ray. Empty when `x` is too short to hold those nodes (not
+/// the positions of a whole model).
 pub fn tongue_outline(x: &[crate::model::V3]) -> Vec<Point> {
     (0..RAYS)
-        .map(|ray| {
-            let p = x[tongue_node(1, ray, RINGS - 1)];
-            [p.x, p.y]
-        })
-        .collect()
+        .map(|ray| x.get(tongue_node(1, ray, RINGS - 1)).map(|p| [p.x, p.y]))
+        .collect::<Option<Vec<Point>>>()
+        .unwrap_or_default()
 }
 
 impl Estimate {
     /// The points of an inversion run in-process (`frames[i].points_mm`, mm → cm), with the
-    /// tongue outlines of its static frames.
+    /// tongue outlines of its static frames (a static frame whose positions do not hold the
+    /// tongue's nodes has no outline, like a frame without positions).
     pub fn from_inversion(inv: &Inversion) -> Estimate {
         let times: Vec<f64> = inv.frames.iter().map(|f| f.time_s).collect();
         let pts: Vec<Option<&BTreeMap<String, [f64; 2]>>> =
@@ -105,9 +105,10 @@ impl Estimate {
         let mut ol = Vec::new();
         for (f, x) in inv.frames.iter().zip(&inv.static_positions) {
             if let Some(x) = x {
-                if ot.last().is_none_or(|&t| f.time_s > t) {
+                let outline = tongue_outline(x);
+                if !outline.is_empty() && ot.last().is_none_or(|&t| f.time_s > t) {
                     ot.push(f.time_s);
-                    ol.push(tongue_outline(x));
+                    ol.push(outline);
                 }
             }
         }
