@@ -126,6 +126,7 @@ fn refine_block(
     let anchored = AnchoredPoints::new(problem);
     let grid = forward.grid();
     let incisors = forward.model.body.incisor_nodes();
+    let jaw_cols = jaw_columns(problem);
     for &t in frames {
         let measured = track.frames[t].formants_hz;
         let entry = path[t].expect("blocks hold path frames");
@@ -253,10 +254,28 @@ fn refine_block(
             };
             let obj = objective_with_offset(&base, &data.formants, &cur, Some(&offset_of(&data)));
             let mut accepted = None;
-            for _attempt in 0..2 {
-                let p = StepProblem {
-                    radius,
-                    ..base.clone()
+            // After a step that took the jaw through the teeth, the same step is tried once
+            // more with the jaw muscles held (see `jaw_columns`).
+            let mut hold_jaw = false;
+            let (mut lower_held, mut upper_held) = (lower.clone(), upper.clone());
+            for &k in &jaw_cols {
+                let a = cur[k].clamp(lower[k], upper[k].max(lower[k]));
+                lower_held[k] = a;
+                upper_held[k] = a;
+            }
+            for _attempt in 0..3 {
+                let p = if hold_jaw {
+                    StepProblem {
+                        radius,
+                        lower: &lower_held,
+                        upper: &upper_held,
+                        ..base.clone()
+                    }
+                } else {
+                    StepProblem {
+                        radius,
+                        ..base.clone()
+                    }
                 };
                 let step = solve_step(&p)?;
                 qp_worst = worse(qp_worst, step.status);
@@ -273,10 +292,11 @@ fn refine_block(
                 let guess = l.predict_positions(&x, &step.delta);
                 let (d2, x2) = forward.evaluate_from(&trial, Some(&guess));
                 // A step that takes the jaw (further) through the teeth is not taken.
-                let x2 = x2.filter(|x2| {
-                    !settings.keep_jaw_out_of_teeth
-                        || grid.jaw_through_teeth_cm(x2) <= allowed_through
+                let through_teeth = x2.as_ref().is_some_and(|x2| {
+                    settings.keep_jaw_out_of_teeth
+                        && grid.jaw_through_teeth_cm(x2) > allowed_through
                 });
+                let x2 = x2.filter(|_| !through_teeth);
                 if let Some(x2) = x2.filter(|_| d2.flags.is_valid()) {
                     let obj2 = objective_with_offset(
                         &p,
@@ -288,6 +308,10 @@ fn refine_block(
                         accepted = Some((trial, x2, d2, obj2));
                         break;
                     }
+                }
+                if through_teeth && !hold_jaw && !jaw_cols.is_empty() {
+                    hold_jaw = true;
+                    continue;
                 }
                 radius *= 0.4;
             }
@@ -326,6 +350,31 @@ fn refine_block(
         });
     }
     Ok(out)
+}
+
+/// Columns (indices into [`Problem::free`]) of the jaw openers and closers (speaker muscle
+/// groups `jaw_opener`, `jaw_closer`).
+///
+/// Why: near occlusion the linearised teeth limit of the QP underestimates how far a step of
+/// the jaw muscles raises the jaw, so the step's equilibrium ends through the teeth and is
+/// refused; shrinking the step then mostly shrinks the tongue's part of it too. On the /iy/
+/// frames of arctic_a0007 that left frames at the path's entry (F1 30 % high) with every
+/// codebook seed but the shipped one. Holding the jaw muscles lets the tongue take the step
+/// (README, Inversion → Results, session 18).
+fn jaw_columns(problem: &Problem<'_>) -> Vec<usize> {
+    let muscles = &problem.forward.model.body.muscles;
+    problem
+        .free
+        .iter()
+        .enumerate()
+        .filter(|(_, &i)| {
+            let name = problem.muscle_names.get(i);
+            muscles.iter().any(|m| {
+                Some(&m.name) == name && (m.group == "jaw_opener" || m.group == "jaw_closer")
+            })
+        })
+        .map(|(k, _)| k)
+        .collect()
 }
 
 /// The antagonist rule inside a QP: of each pair, a muscle already active keeps its partner
