@@ -4,10 +4,11 @@
 //! Near occlusion the QP's linearised teeth limit underestimates how far a step of the jaw
 //! closers raises the jaw, so the step's equilibrium ended through the teeth and was refused;
 //! the smaller retry still leaned on the jaw and was refused too, and the frame kept the
-//! path's codebook entry. On arctic_a0007 that left 20 voiced frames without a step, among
-//! them three /ih/ frames of "digress" (3.045-3.075 s) with F1 6.5-14 % off, and with codebook
-//! seed 4 all the /iy/ frames of "see" with F1 30 % too high. A refused step is now retried
-//! once with the jaw muscles held, so the tongue takes it.
+//! path's codebook entry. On arctic_a0007 that left 40 of the 188 static frames without a
+//! step, among them three /ih/ frames of "degree" (3.045-3.075 s) with F1 6.5-14 % off, and
+//! with codebook seed 4 all the /iy/ frames of "see" with F1 30 % too high. A refused step is
+//! now retried with the jaw muscles held, so the tongue takes it, within up to
+//! `STEP_TRIALS` trials (12 frames are left without a step).
 
 mod common;
 

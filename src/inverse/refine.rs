@@ -19,6 +19,12 @@ use crate::model::V3;
 /// re-solved jaw can overshoot it a little.
 pub const JAW_SLACK_CM: f64 = 0.005;
 
+/// Trials (static solves) of one Gauss-Newton step at most, before the frame gives up on a
+/// fresh linearisation. Two until session 18; four with the jaw held after a refusal at the
+/// teeth took the mean F1 misfit of arctic_a0007's vowel frames over four codebook seeds from
+/// 5.4 to 4.1 % (four without holding the jaw: 4.5 %; README, Inversion → Results).
+pub const STEP_TRIALS: usize = 4;
+
 /// One refined frame: the MAP, its static equilibrium and what it produces.
 #[derive(Debug, Clone)]
 pub struct RefinedFrame {
@@ -254,8 +260,10 @@ fn refine_block(
             };
             let obj = objective_with_offset(&base, &data.formants, &cur, Some(&offset_of(&data)));
             let mut accepted = None;
-            // After a step that took the jaw through the teeth, the same step is tried once
-            // more with the jaw muscles held (see `jaw_columns`).
+            // Up to `STEP_TRIALS` trials; the trust radius shrinks by 0.4 after each refused
+            // one, except that the first step refused because it took the jaw through the
+            // teeth is tried again at the same radius with the jaw muscles held (see
+            // `jaw_columns`), and they stay held for the remaining trials.
             let mut hold_jaw = false;
             let (mut lower_held, mut upper_held) = (lower.clone(), upper.clone());
             for &k in &jaw_cols {
@@ -263,7 +271,7 @@ fn refine_block(
                 lower_held[k] = a;
                 upper_held[k] = a;
             }
-            for _attempt in 0..3 {
+            for _trial in 0..STEP_TRIALS {
                 let p = if hold_jaw {
                     StepProblem {
                         radius,
@@ -358,9 +366,9 @@ fn refine_block(
 /// Why: near occlusion the linearised teeth limit of the QP underestimates how far a step of
 /// the jaw muscles raises the jaw, so the step's equilibrium ends through the teeth and is
 /// refused; shrinking the step then mostly shrinks the tongue's part of it too. On the /iy/
-/// frames of arctic_a0007 that left frames at the path's entry (F1 30 % high) with every
-/// codebook seed but the shipped one. Holding the jaw muscles lets the tongue take the step
-/// (README, Inversion → Results, session 18).
+/// frames of arctic_a0007 that left frames at the path's entry (F1 30 % high with codebook
+/// seed 4). Holding the jaw muscles lets the tongue take the step (README, Inversion →
+/// Results, session 18).
 fn jaw_columns(problem: &Problem<'_>) -> Vec<usize> {
     let muscles = &problem.forward.model.body.muscles;
     problem
