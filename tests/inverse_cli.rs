@@ -110,7 +110,7 @@ fn outputs_follow_the_documented_format() {
         through, 0,
         "{through} static frames with the jaw through the teeth"
     );
-    // The re-simulation's jaw is reported, frame by frame and in the summary.
+    // The re-simulation's jaw is reported, frame by frame and in the summary ...
     let limit = vtinv::inverse::output::JAW_THROUGH_TEETH_REPORT_MM;
     let dynamic_through = frames
         .iter()
@@ -121,6 +121,11 @@ fn outputs_follow_the_documented_format() {
             .as_u64()
             .unwrap() as usize,
         dynamic_through
+    );
+    // ... and stopped under the teeth (0 of 396 frames; 64 before session 20's stop).
+    assert_eq!(
+        dynamic_through, 0,
+        "{dynamic_through} re-simulated frames with the jaw through the teeth"
     );
     let targets = r["targets"].as_array().unwrap();
     assert!(!targets.is_empty());

@@ -320,15 +320,18 @@ fn sparse_cholesky_matches_a_dense_solve() {
 
 #[test]
 fn forces_are_minus_the_energy_gradient_and_the_tangent_is_their_derivative() {
-    /// Energy slope by central differences against -f.d, relative (measured 1.2e-11,
-    /// session 10) ...
+    /// Energy slope by the five-point difference (step `H`) against -f.d, relative ...
     const FORCE_REL_TOL: f64 = 5e-11;
-    /// ... plus the round-off of the energy difference: E eps / h = 5e-5 at E = 4.9e5 erg,
-    /// h = 1e-6 (measured absolute error 4.1e-6).
-    const FORCE_ABS_TOL: f64 = 1e-4;
+    /// ... plus the round-off of the energy differences, 1.5 E eps / h = 1.6e-6 at E = 4.9e5
+    /// erg, and the fourth-order truncation (measured absolute error 5.5e-7 and 8.4e-7 at
+    /// two shapes 1e-13 cm apart, session 20; the three-point difference at h = 1e-6 had
+    /// 4e-6 and 5e-4 there).
+    const FORCE_ABS_TOL: f64 = 1e-5;
+    /// Difference step (cm along `d`).
+    const H: f64 = 1e-4;
     /// The exact tangent (negative geometric terms kept) against differences of the forces:
     /// relative norm over all unpinned coordinates (a ratio of norms, so no absolute floor),
-    /// measured 3.1e-7 (session 10).
+    /// measured 3.1e-7 (session 10, and at H, session 20).
     const TANGENT_REL_TOL: f64 = 1e-6;
     let m = model();
     let x0 = deformed_state(&m);
@@ -340,28 +343,28 @@ fn forces_are_minus_the_energy_gradient_and_the_tangent_is_their_derivative() {
     let mut q0 = vec![0.0; nr];
     sys.dofs.restrict(&x0, &mut q0);
     let pinned = |i: usize| common::is_pinned(&m, i);
-    let d: Vec<f64> = (0..nr)
-        .map(|i| {
+    let d = common::fd_direction(&m);
+    // The shape and one moved by 1e-13 cm (round-off of the solves that made it): the check
+    // must not depend on which.
+    let q_moved: Vec<f64> = q0
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
             if pinned(i) {
-                0.0
+                *v
             } else {
-                (((i * 2654435761) % 1000) as f64 / 500.0) - 1.0
+                v + 1e-13 * ((i % 7) as f64 - 3.0)
             }
         })
         .collect();
-    let (de, fd, rel) = common::static_fd_check(&m, &map, &q0, &d, 1e-6);
-    println!(
-        "energy slope vs -f.d: relative {:.2e}; tangent relative error {rel:.2e}",
-        (de - fd).abs() / fd.abs()
-    );
-    assert!(
-        (de - fd).abs() <= FORCE_REL_TOL * fd.abs() + FORCE_ABS_TOL,
-        "energy slope {de} vs -f.d {fd}"
-    );
-    assert!(
-        rel < TANGENT_REL_TOL,
-        "tangent vs finite differences: {rel}"
-    );
+    for q in [&q0, &q_moved] {
+        let (de, fd, rel) = common::static_fd_check(&m, &map, q, &d, H);
+        println!(
+            "energy slope vs -f.d: difference {:.2e}; tangent relative error {rel:.2e}",
+            de - fd
+        );
+        common::assert_fd_check((de, fd, rel), FORCE_REL_TOL, FORCE_ABS_TOL, TANGENT_REL_TOL);
+    }
 }
 
 /// Largest node distance (cm) after 64 ms between the default 2 ms step and a 62.5 us

@@ -184,42 +184,34 @@ fn assembled_forces_and_tangent_are_exact_at_a_collapsed_segment() {
     // segment's two anchors towards and past each other.
     const FORCE_REL_TOL: f64 = 1e-5;
     /// At the equilibrium -f.d is only 4.3e-4, so the floor decides: the round-off of the
-    /// energy difference, E eps / h = 6e-5 at E = 5.4e5 erg, h = 1e-6 (measured 8.0e-5,
-    /// session 10; was 1e-3).
-    const FORCE_ABS_TOL: f64 = 3e-4;
-    /// Measured 6.4e-7 (session 10; was 1e-4).
+    /// five-point energy difference, 1.5 E eps / h = 1.8e-6 at E = 5.4e5 erg, h = 1e-4, and
+    /// its truncation (measured 6.3e-6 and 6.5e-6 with the two triangular solves, session
+    /// 20; the three-point difference at h = 1e-6 had 8.0e-5 and 4.9e-4, against a floor of
+    /// 3e-4; was 1e-3 before session 10).
+    const FORCE_ABS_TOL: f64 = 3e-5;
+    /// Measured 6.4e-7 (session 10), 6.5e-7 at H (session 20; was 1e-4).
     const TANGENT_REL_TOL: f64 = 2e-6;
+    /// Difference step (cm along `d`).
+    const H: f64 = 1e-4;
     let (model, sol) = stalled_map_equilibrium();
     let sys = &model.system;
     let nr = sys.pattern.n;
     let mut q0 = vec![0.0; nr];
     sys.dofs.restrict(&sol.positions, &mut q0);
     let [a, b] = COLLAPSING.map(|(p, r, g)| tongue_node(p, r, g));
-    let mut d: Vec<f64> = (0..nr)
-        .map(|i| {
-            if common::is_pinned(&model, i) {
-                0.0
-            } else {
-                1e-2 * ((((i * 2654435761) % 1000) as f64 / 500.0) - 1.0)
-            }
-        })
+    let mut d: Vec<f64> = common::fd_direction(&model)
+        .into_iter()
+        .map(|v| 1e-2 * v)
         .collect();
     let towards = (sol.positions[b] - sol.positions[a]).normalize();
     let ra = 3 * sys.dofs.target[a].reduced;
     for c in 0..3 {
         d[ra + c] = towards[c];
     }
-    let (de, fd, rel) = common::static_fd_check(&model, &STALLED_MAP, &q0, &d, 1e-6);
+    let (de, fd, rel) = common::static_fd_check(&model, &STALLED_MAP, &q0, &d, H);
     println!(
         "energy slope {de:.3e} vs -f.d {fd:.3e} (difference {:.1e}); tangent relative error {rel:.1e}",
         (de - fd).abs()
     );
-    assert!(
-        (de - fd).abs() <= FORCE_REL_TOL * fd.abs() + FORCE_ABS_TOL,
-        "energy slope {de} vs -f.d {fd}"
-    );
-    assert!(
-        rel < TANGENT_REL_TOL,
-        "tangent vs finite differences: {rel}"
-    );
+    common::assert_fd_check((de, fd, rel), FORCE_REL_TOL, FORCE_ABS_TOL, TANGENT_REL_TOL);
 }

@@ -435,8 +435,8 @@ pub(super) fn summary(inv: &Inversion, input: &Path, duration_s: f64) -> String 
     if let Some(n) = s.dynamic_jaw_through_teeth_frames.filter(|&n| n > 0) {
         outln!(
             text,
-            "  dynamic re-simulation: jaw through the upper teeth in {n} of {} frames (its jaw \
-             is not limited; see README)",
+            "  dynamic re-simulation: jaw through the upper teeth in {n} of {} frames (its \
+             tooth stop is off with --allow-jaw-through-teeth; see README)",
             s.frames
         );
     }

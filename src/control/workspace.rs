@@ -108,10 +108,11 @@ impl MuscleWorkspace {
     /// The cache key: the speaker's fingerprint and the model revision.
     pub fn key_of(model: &Model) -> u64 {
         let text = format!(
-            "{:016x}-{}-{}",
+            "{:016x}-{}-{}-{:?}",
             model.body.speaker_fingerprint,
             crate::model::MODEL_REVISION,
-            WORKSPACE_PROBE_ACTIVATION
+            WORKSPACE_PROBE_ACTIVATION,
+            model.body.tooth_stop
         );
         crate::model::speaker::fnv1a(text.as_bytes())
     }

@@ -15,6 +15,14 @@
 //!    [`MAX_CORRECTION_CM`] per iteration) to compensate undershoot; repeated
 //!    `dynamic_iterations` times. The last run's formants and points are reported per frame
 //!    under `dynamic`.
+//!
+//! The re-simulated model has a tooth stop ([`crate::model::ToothStop`] at the tract's
+//! occlusion limit, [`TOOTH_STOP_STIFFNESS`]) unless the jaw is allowed through the teeth:
+//! without it the paper's jaw closes through the upper teeth (64 of arctic_a0007's 396
+//! frames before session 20). The controller's muscle workspace stays the one of the model
+//! without the stop (its probe of a jaw closer would end on the stop and understate the
+//! muscle; measured with the stopped workspace, the round trip's dynamic e-o error was 2.51
+//! mm, with this one 2.40 mm, without any stop 2.36 mm).
 
 use super::output::{mean_errors_pct, DynamicFrame, Inversion, TargetOut, OUTPUT_POINTS};
 use super::refine::RefinedFrame;
@@ -207,6 +215,13 @@ fn positions_at(frames: &[ArticulationFrame], t: f64) -> (Vec<V3>, Vec<f64>) {
     (pos, act)
 }
 
+/// Stiffness of the re-simulation's tooth stop per lower incisor node (dyne/cm): against the
+/// jaw closers' and tongue muscles' forces the incisors stay within a few hundredths of a
+/// millimetre of the occlusion limit (0.010 mm statically under TEa 1 + MP 0.8, which close
+/// the unstopped jaw 12.6 mm through the teeth, `tests/model_tooth_stop.rs`; at most 0.03 mm
+/// in arctic_a0007's re-simulation, session 20).
+pub const TOOTH_STOP_STIFFNESS: f64 = 1e8;
+
 /// Run the targets + re-simulation stage and write its results into `inversion`.
 pub fn resimulate(
     problem: &Problem<'_>,
@@ -217,12 +232,22 @@ pub fn resimulate(
     progress: Progress<'_>,
 ) -> Result<(), InverseError> {
     let forward = problem.forward;
-    let model = &forward.model;
+    // The re-simulated jaw is stopped under the upper teeth unless the inversion lets it
+    // through (the static frames are kept out of them the same way).
+    let stopped = (settings.keep_jaw_out_of_teeth && settings.dynamic_tooth_stop).then(|| {
+        forward
+            .model
+            .with_tooth_stop(Some(forward.grid().tooth_stop(TOOTH_STOP_STIFFNESS)))
+    });
+    let model = stopped.as_ref().unwrap_or(&forward.model);
     let ins = instants(problem, track, refined);
     if ins.is_empty() {
         return Ok(());
     }
-    let workspace = MuscleWorkspace::for_model(model)?;
+    // The muscles' linear reach from rest, as without the stop: it stays the controller's
+    // model of what each muscle does (a probe activation of a jaw closer would otherwise end
+    // on the stop and understate the muscle).
+    let workspace = MuscleWorkspace::for_model(&forward.model)?;
     let mut controller = ControllerSettings::default();
     controller.hold.refinements = settings.dynamic_hold_refinements;
     let end_s = track.frames.last().map_or(0.0, |f| f.time_s) + 0.01;

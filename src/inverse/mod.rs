@@ -137,6 +137,8 @@ pub struct InversionSettings {
     /// saved 39 % of the refinement's static solves (463 -> 283) but raised the static F1
     /// misfit 3.95 -> 4.09 % and moved the dynamic F1 misfit 21.4 -> 25.5 % (session 5, with
     /// that session's tracker and defaults; the absolute figures are different today).
+    /// Session 20: the main job's static solves 830 -> 624, the vowel frames' static F2 / F3
+    /// misfit 7.0 / 9.3 -> 7.7 / 10.7 %.
     pub skip_unpromising_steps: bool,
     /// Frames per refinement block (the unit of parallel work).
     pub block_frames: usize,
@@ -176,6 +178,10 @@ pub struct InversionSettings {
     /// defect"). A frame that starts through the teeth (its path entry is) may not go
     /// further.
     pub keep_jaw_out_of_teeth: bool,
+    /// With `keep_jaw_out_of_teeth`, the dynamic re-simulation's jaw is stopped under the
+    /// upper teeth too (a mechanical stop of the lower incisors at the occlusion limit,
+    /// [`crate::model::ToothStop`]); the static frames are unaffected.
+    pub dynamic_tooth_stop: bool,
 }
 
 /// Range and step of the estimated formant scale.
@@ -207,6 +213,7 @@ impl Default for InversionSettings {
             dynamic_feedforward: false,
             formant_scale: Some(1.0),
             keep_jaw_out_of_teeth: true,
+            dynamic_tooth_stop: true,
         }
     }
 }

@@ -42,8 +42,9 @@ pub struct DynamicFrame {
     pub formants_model_hz: Option<[f64; N_FORMANTS]>,
     /// Re-simulated [`OUTPUT_POINTS`] (mm, XRMB incisor frame; JSON `dynamic.points_mm`).
     pub points_mm: BTreeMap<String, [f64; 2]>,
-    /// As [`InversionFrame::jaw_through_teeth_mm`], for the re-simulated shape (the dynamic
-    /// model's jaw is not limited, only reported).
+    /// As [`InversionFrame::jaw_through_teeth_mm`], for the re-simulated shape (its jaw is
+    /// stopped under the upper teeth, [`super::InversionSettings::dynamic_tooth_stop`], unless
+    /// the jaw is allowed through them).
     pub jaw_through_teeth_mm: f64,
 }
 

@@ -12,7 +12,7 @@ use nalgebra::Matrix3;
 
 use super::assembly::{BlockSlot, DofMap, MatrixValues, Pattern, SpdSolver};
 use super::contact::WallIndex;
-use super::mesh::{Body, Fibre, RAYS, RINGS, TONGUE_NODES, V2, V3};
+use super::mesh::{jaw_node, Body, Fibre, RAYS, RINGS, TONGUE_NODES, V2, V3};
 use super::params;
 use super::volume::{hex_volume_gradient, hex_volume_hessian};
 
@@ -946,6 +946,26 @@ impl System {
                 );
             }
         }
+        // The tooth stop of the lower incisors (one per condyle side, same weights).
+        if let Some(stop) = body.tooth_stop.as_ref() {
+            for &(side, w) in &elements.condyles {
+                let n = jaw_node(side, 0);
+                let (limit, slope) = stop.limit(x[n].x);
+                let gap = x[n].y - limit;
+                if gap > 0.0 {
+                    let g = V3::new(-slope, 1.0, 0.0);
+                    force.add(n, -(g * (stop.stiffness * gap * w)));
+                    if let Some((m, c)) = matrix.as_mut() {
+                        m.add_at(
+                            slots.diag[n],
+                            &(g * g.transpose() * (c.stiffness * stop.stiffness * w)),
+                            tz(n),
+                            tz(n),
+                        );
+                    }
+                }
+            }
+        }
         if let Some((m, _)) = matrix.as_mut() {
             // Pinned midsagittal z: a unit-scaled diagonal keeps the matrix definite.
             for &r in &self.pinned {
@@ -1067,6 +1087,15 @@ impl System {
             let c = x[body.condyles[side]];
             let (yp, _) = body.condyle_path_y(side, c.x);
             e += w * 0.5 * params::CONDYLE_STIFFNESS * (c.y - yp) * (c.y - yp);
+        }
+        if let Some(stop) = body.tooth_stop.as_ref() {
+            for &(side, w) in &elements.condyles {
+                let p = x[jaw_node(side, 0)];
+                let gap = p.y - stop.limit(p.x).0;
+                if gap > 0.0 {
+                    e += w * 0.5 * stop.stiffness * gap * gap;
+                }
+            }
         }
         e
     }

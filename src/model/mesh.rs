@@ -204,6 +204,43 @@ pub struct Body {
     pub speaker_fingerprint: u64,
     /// Agonist-antagonist muscle pairs (indices), never driven together by the controller.
     pub antagonists: Vec<[usize; 2]>,
+    /// A stop of the lower incisors under the upper teeth (`None`: none, as in the paper's
+    /// model; see [`ToothStop`]).
+    pub tooth_stop: Option<ToothStop>,
+}
+
+/// A one-sided penalty that keeps the lower incisor nodes (`jaw_node(side, 0)`) below the
+/// occlusion limit of the upper teeth: the paper's model has no tooth contact, and its jaw
+/// closers and tongue muscles close it through the teeth. The limit is the piecewise-linear
+/// function of x that the tract uses (`TractGrid::occlusion_limit_y_cm`): `high_y` while the
+/// tip is behind `ramp_start_x` (overbite), `low_y` from `ramp_end_x` on (edge to edge),
+/// linear in between. Energy `stiffness` g² / 2 per node for g = y - limit(x) > 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ToothStop {
+    /// Where the ramp from the overbite level down to the edge level starts (cm).
+    pub ramp_start_x: f64,
+    /// Where it ends (cm, > `ramp_start_x`).
+    pub ramp_end_x: f64,
+    /// Highest incisor y behind the ramp (cm).
+    pub high_y: f64,
+    /// Highest incisor y in front of it (cm).
+    pub low_y: f64,
+    /// Penalty stiffness per incisor node (dyne/cm).
+    pub stiffness: f64,
+}
+
+impl ToothStop {
+    /// The limit at `x` and its slope (right-hand derivative at the kinks).
+    pub fn limit(&self, x: f64) -> (f64, f64) {
+        if x < self.ramp_start_x {
+            (self.high_y, 0.0)
+        } else if x >= self.ramp_end_x {
+            (self.low_y, 0.0)
+        } else {
+            let slope = (self.low_y - self.high_y) / (self.ramp_end_x - self.ramp_start_x);
+            (self.high_y + slope * (x - self.ramp_start_x), slope)
+        }
+    }
 }
 
 /// Intersection of the ray origin + t dir (t > t_min) with a polyline: the smallest t.
@@ -661,6 +698,7 @@ impl Body {
             fibres,
             condyles: [jaw_node(0, 3), jaw_node(1, 3)],
             condyle_cubic: speaker.jaw.condyle_path.cubic,
+            tooth_stop: None,
             condyle_quadratic: speaker.jaw.condyle_path.quadratic,
             walls,
             mirror,

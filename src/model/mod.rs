@@ -30,7 +30,7 @@ mod simulate;
 mod statics;
 pub mod tract;
 
-pub use mesh::{Body, V3};
+pub use mesh::{Body, ToothStop, V3};
 pub use simulate::{Simulator, SimulatorSettings, StepReport, MAX_STEP_S, MIN_STEP_S};
 pub use speaker::Speaker;
 pub use statics::{static_equilibrium, StaticSettings, StaticSolution, StaticStatus};
@@ -109,6 +109,19 @@ impl Model {
             system: Arc::new(system),
             speaker_name: speaker.name.clone(),
         })
+    }
+
+    /// The same model with the lower incisors stopped under the upper teeth ([`ToothStop`];
+    /// `None`: without a stop). The system (pattern, symbolic factorisation) is shared: the
+    /// stop only adds to the incisor nodes' diagonal blocks.
+    pub fn with_tooth_stop(&self, stop: Option<ToothStop>) -> Model {
+        let mut body = (*self.body).clone();
+        body.tooth_stop = stop;
+        Model {
+            body: Arc::new(body),
+            system: self.system.clone(),
+            speaker_name: self.speaker_name.clone(),
+        }
     }
 
     /// The model of the embedded default speaker.

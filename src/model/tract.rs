@@ -95,7 +95,7 @@
 //! [`TractGrid`] when calling many times ([`area_function`] builds one per call).
 
 use super::lips::{self, LipTube};
-use super::mesh::{hyoid_node, jaw_node, tongue_node, Wall, NODES, RAYS, RINGS, V2};
+use super::mesh::{hyoid_node, jaw_node, tongue_node, ToothStop, Wall, NODES, RAYS, RINGS, V2};
 use super::speaker::Speaker;
 use super::{Model, ModelError, V3};
 
@@ -602,6 +602,19 @@ impl TractGrid {
     /// Highest lower-incisor tip (y, cm) the upper teeth allow at horizontal position `x` (cm).
     pub fn occlusion_limit_y_cm(&self, x: f64) -> f64 {
         self.incisor_limit_y(x)
+    }
+
+    /// The occlusion limit as a mechanical stop of the lower incisors ([`ToothStop`], the same
+    /// piecewise-linear function of x), with penalty `stiffness` (dyne/cm per node).
+    pub fn tooth_stop(&self, stiffness: f64) -> ToothStop {
+        let u = self.upper_incisor;
+        ToothStop {
+            ramp_start_x: u.x - EDGE_ZONE_CM - OVERLAP_RAMP_CM,
+            ramp_end_x: u.x - EDGE_ZONE_CM,
+            high_y: u.y + self.settings.max_overbite_cm,
+            low_y: u.y - EDGE_CLEARANCE_CM,
+            stiffness,
+        }
     }
 
     /// d(occlusion limit)/dx at `x` (the limit is piecewise linear; the slope of the piece

@@ -126,10 +126,44 @@ pub fn is_pinned(model: &vtinv::model::Model, i: usize) -> bool {
     i % 3 == 2 && sys.dofs.target[sys.dofs.representative[i / 3]].z_sign == 0.0
 }
 
+/// A fixed pseudo-random direction over the reduced coordinates (entries in [-1, 1), zero on
+/// the pinned ones), for the finite-difference checks.
+pub fn fd_direction(model: &vtinv::model::Model) -> Vec<f64> {
+    (0..model.system.pattern.n)
+        .map(|i| {
+            if is_pinned(model, i) {
+                0.0
+            } else {
+                (((i * 2654435761) % 1000) as f64 / 500.0) - 1.0
+            }
+        })
+        .collect()
+}
+
+/// Tolerances of a [`static_fd_check`]: the energy slope within `force_rel` x |f . d| +
+/// `force_abs` of -f . d, the tangent's relative error below `tangent_rel`.
+pub fn assert_fd_check(
+    (de, fd, rel): (f64, f64, f64),
+    force_rel: f64,
+    force_abs: f64,
+    tangent_rel: f64,
+) {
+    assert!(
+        (de - fd).abs() <= force_rel * fd.abs() + force_abs,
+        "energy slope {de} vs -f.d {fd}"
+    );
+    assert!(rel < tangent_rel, "tangent vs finite differences: {rel}");
+}
+
 /// Central-difference checks at reduced coordinates `q0` along direction `d`, step `h`:
 /// returns (dE/ds by differences, -f . d from the assembled force, relative error of the
 /// assembled tangent times `d` against the difference of the forces over the unpinned
-/// coordinates).
+/// coordinates). The energy slope is the five-point (fourth-order) difference: the
+/// three-point one's truncation error, about 5e8 h^2 erg along the tests' directions (5e-4
+/// at h = 1e-6), is as large as the tolerances, so the check passed or failed with the
+/// round-off of the shape it was evaluated at (session 20: a triangular solve summed in
+/// another order moved the test's shape by 1e-13 cm and the error from 4e-6 to 5e-4). The
+/// five-point difference at h = 1e-4 is within 1e-5 of -f . d there.
 pub fn static_fd_check(
     model: &vtinv::model::Model,
     map: &[f64],
@@ -145,8 +179,10 @@ pub fn static_fd_check(
     let step = |s: f64| -> Vec<f64> { q0.iter().zip(d).map(|(a, b)| a + s * b).collect() };
     let (fp, ep) = static_force_and_energy(model, map, &step(h), None);
     let (fm, em) = static_force_and_energy(model, map, &step(-h), None);
+    let (_, ep2) = static_force_and_energy(model, map, &step(2.0 * h), None);
+    let (_, em2) = static_force_and_energy(model, map, &step(-2.0 * h), None);
     // Energy: dE/ds = -f . d.
-    let de = (ep - em) / (2.0 * h);
+    let de = (8.0 * (ep - em) - (ep2 - em2)) / (12.0 * h);
     let fd: f64 = -f0.iter().zip(d).map(|(a, b)| a * b).sum::<f64>();
     // Tangent: K d = -(f(q + h d) - f(q - h d)) / 2h.
     let mut kd = vec![0.0; nr];
