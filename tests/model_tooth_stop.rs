@@ -4,9 +4,12 @@
 
 mod common;
 
-use vtinv::inverse::dynamic::TOOTH_STOP_STIFFNESS;
+use std::path::PathBuf;
+use vtinv::model::params::TOOTH_STOP_STIFFNESS;
 use vtinv::model::tract::{TractGrid, TractSettings};
-use vtinv::model::{static_equilibrium, Model, Speaker, StaticSettings, StaticStatus};
+use vtinv::model::{
+    static_equilibrium, Model, Simulator, SimulatorSettings, Speaker, StaticSettings, StaticStatus,
+};
 
 /// The stop's limit against the tract's (the same piecewise-linear function, written twice):
 /// round-off only (cm).
@@ -18,6 +21,10 @@ const UNSTOPPED_THROUGH_MIN_MM: f64 = 5.0;
 /// ... and with it: the closers' force over the stop's stiffness, a few hundredths of a mm
 /// (measured 0.010 mm against 12.6 mm without, session 20).
 const STOPPED_THROUGH_MAX_MM: f64 = 0.05;
+/// The same while the jaw moves: the closing jaw arrives at the stop with some speed
+/// (measured 0.143 mm at the deepest 2 ms step of 0.5 s, 0.014 mm over `simulate`'s 10 ms
+/// frames of 0.3 s, session 20).
+const STOPPED_THROUGH_MAX_DYNAMIC_MM: f64 = 0.25;
 
 fn speaker_model_grid() -> (Speaker, Model, TractGrid) {
     let speaker = Speaker::default_male();
@@ -119,4 +126,102 @@ fn stop_force_is_minus_its_energy_gradient_and_the_tangent_its_derivative() {
     // The stop does act here (premise).
     assert!((fd - fd_free).abs() > 1e3 * FORCE_ABS_TOL);
     common::assert_fd_check((de, fd, rel), FORCE_REL_TOL, FORCE_ABS_TOL, TANGENT_REL_TOL);
+}
+
+#[test]
+fn the_stop_holds_a_clenching_jaw_in_motion() {
+    let (_, model, grid) = speaker_model_grid();
+    let stopped = model.with_tooth_stop(Some(grid.tooth_stop(TOOTH_STOP_STIFFNESS)));
+    let deepest = |m: &Model| -> f64 {
+        let map = clench(m);
+        let mut sim = Simulator::new(m, SimulatorSettings::default()).unwrap();
+        let mut worst: f64 = 0.0;
+        for _ in 0..250 {
+            sim.step(&map).unwrap();
+            worst = worst.max(10.0 * grid.jaw_through_teeth_cm(sim.positions()));
+        }
+        worst
+    };
+    let (free_mm, stopped_mm) = (deepest(&model), deepest(&stopped));
+    println!("0.5 s of clenching: jaw through the teeth {free_mm:.2} mm free, {stopped_mm:.3} mm stopped");
+    assert!(free_mm > UNSTOPPED_THROUGH_MIN_MM, "premise: {free_mm} mm");
+    assert!(
+        stopped_mm <= STOPPED_THROUGH_MAX_DYNAMIC_MM,
+        "with the stop the moving jaw went {stopped_mm} mm through the teeth"
+    );
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vtinv-teeth-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Deepest lower incisor (`jaw_incisor`) through the occlusion limit over a run file's frames
+/// (mm).
+fn deepest_in_run(path: &std::path::Path, grid: &TractGrid) -> f64 {
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let frames = run
+        .get("frames")
+        .and_then(|f| f.as_array())
+        .or_else(|| run.as_array())
+        .expect("frames");
+    assert!(!frames.is_empty());
+    frames
+        .iter()
+        .map(|f| {
+            let p = &f["points"]["jaw_incisor"];
+            let (x, y) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+            10.0 * (y - grid.occlusion_limit_y_cm(x)).max(0.0)
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn simulate_and_articulate_take_the_stop() {
+    let (_, _, grid) = speaker_model_grid();
+    let dir = temp_dir("cli");
+    let run = |extra: &[&str], name: &str| -> f64 {
+        let out = dir.join(name);
+        let mut args = vec![
+            "simulate",
+            "--activation",
+            "TEa=1,MP=0.8",
+            "--duration",
+            "0.3",
+        ];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        let o = common::vtinv(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        deepest_in_run(&out, &grid)
+    };
+    let (free_mm, stopped_mm) = (
+        run(&[], "free.json"),
+        run(&["--tooth-stop"], "stopped.json"),
+    );
+    println!("simulate: {free_mm:.2} mm free, {stopped_mm:.3} mm stopped");
+    assert!(free_mm > UNSTOPPED_THROUGH_MIN_MM, "premise: {free_mm} mm");
+    assert!(
+        stopped_mm <= STOPPED_THROUGH_MAX_DYNAMIC_MM,
+        "{stopped_mm} mm"
+    );
+    // `articulate` takes it too (a shipped sequence; its jaw stays out of the teeth).
+    let sequence =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("corpora/sequences/aia.toml");
+    let out = dir.join("aia.json");
+    let o = common::vtinv(&[
+        "articulate",
+        sequence.to_str().unwrap(),
+        "--tooth-stop",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let aia_mm = deepest_in_run(&out, &grid);
+    println!("articulate aia.toml with the stop: {aia_mm:.3} mm");
+    assert!(aia_mm <= STOPPED_THROUGH_MAX_DYNAMIC_MM, "{aia_mm} mm");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 use vtinv::control::{articulate, ControllerSettings, MuscleWorkspace, TargetSequence};
+use vtinv::model::params::TOOTH_STOP_STIFFNESS;
+use vtinv::model::tract::{TractGrid, TractSettings};
 use vtinv::model::{render, Model};
 use vtinv::svg::{Panel, Svg};
 use vtinv::Error;
@@ -24,6 +26,10 @@ pub struct ArticulateArgs {
     /// Interval between written frames (ms).
     #[arg(long, default_value_t = 10.0)]
     pub frame_ms: f64,
+    /// Stop the lower incisors under the upper teeth (as `simulate --tooth-stop`); default:
+    /// the paper's model, whose jaw can close through the teeth.
+    #[arg(long)]
+    pub tooth_stop: bool,
 }
 
 #[derive(Serialize)]
@@ -42,6 +48,8 @@ struct Run<'a> {
     units: &'a str,
     sequence: &'a TargetSequence,
     frames: Vec<Frame>,
+    /// Whether the lower incisors were stopped under the upper teeth (`--tooth-stop`).
+    tooth_stop: bool,
 }
 
 /// Longest sequence simulated (s), the limit of `simulate --duration`: a few seconds of
@@ -79,7 +87,15 @@ pub fn run(args: ArticulateArgs) -> Result<(), Error> {
         )));
     }
     let model = Model::new(&speaker)?;
+    // The controller's model of each muscle's reach is the one without the stop (as in the
+    // inversion's re-simulation): a jaw closer's probe would end on the stop.
     let workspace = MuscleWorkspace::for_model(&model)?;
+    let model = if args.tooth_stop {
+        let grid = TractGrid::new(&model, &TractSettings::for_speaker(&speaker))?;
+        model.with_tooth_stop(Some(grid.tooth_stop(TOOTH_STOP_STIFFNESS)))
+    } else {
+        model
+    };
     let settings = ControllerSettings::default();
     let every = ((args.frame_ms / 1000.0 / settings.step_s).round() as usize).max(1);
     let frames = articulate(&model, &workspace, &sequence, settings, every)?;
@@ -117,6 +133,7 @@ pub fn run(args: ArticulateArgs) -> Result<(), Error> {
             units: "cm, s (incisor frame: x anterior, y up, z left)",
             sequence: &sequence,
             frames: out,
+            tooth_stop: args.tooth_stop,
         };
         outputs.stage_json(path, &run)?;
     }

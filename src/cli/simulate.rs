@@ -8,6 +8,7 @@ use vtinv::acoustics::{
     normalize_peak, spectrum, synthesize, transfer_function_panel, AreaFunction, FormantSettings,
     FormantSolver, SynthesisSettings, TransferSettings,
 };
+use vtinv::model::params::TOOTH_STOP_STIFFNESS;
 use vtinv::model::tract::{TractGrid, TractSettings};
 use vtinv::model::{render, Model, Simulator, SimulatorSettings};
 use vtinv::svg::{Panel, Svg};
@@ -51,6 +52,11 @@ pub struct SimulateArgs {
     /// Fundamental frequency of the synthesis (Hz).
     #[arg(long, default_value_t = 120.0, allow_negative_numbers = true)]
     pub f0: f64,
+    /// Stop the lower incisors under the upper teeth (a mechanical tooth stop at the tract's
+    /// occlusion limit, as the inversion's re-simulation has); default: the paper's model,
+    /// whose jaw closes through the teeth (README, "Known defect").
+    #[arg(long)]
+    pub tooth_stop: bool,
 }
 
 #[derive(Serialize)]
@@ -74,6 +80,8 @@ struct Run<'a> {
     muscles: Vec<String>,
     activations: Vec<f64>,
     frames: Vec<Frame>,
+    /// Whether the lower incisors were stopped under the upper teeth (`--tooth-stop`).
+    tooth_stop: bool,
 }
 
 /// Bounds of `--step-ms` (ms): below 0.1 ms the step buys no accuracy, only time; the
@@ -160,6 +168,11 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
     let speaker = super::load_speaker(args.speaker.as_ref())?;
     let model = Model::new(&speaker)?;
     let grid = TractGrid::new(&model, &TractSettings::for_speaker(&speaker))?;
+    let model = if args.tooth_stop {
+        model.with_tooth_stop(Some(grid.tooth_stop(TOOTH_STOP_STIFFNESS)))
+    } else {
+        model
+    };
     let mut solver = FormantSolver::new(TransferSettings::default(), FormantSettings::default())?;
     let map = model.map_from_pairs(&parse_activations(&args.activation)?)?;
     let settings = SimulatorSettings {
@@ -237,6 +250,7 @@ pub fn run(args: SimulateArgs) -> Result<(), Error> {
             muscles: model.muscle_names(),
             activations: map.clone(),
             frames,
+            tooth_stop: args.tooth_stop,
         };
         outputs.stage_json(path, &run)?;
     }

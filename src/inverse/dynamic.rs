@@ -215,12 +215,9 @@ fn positions_at(frames: &[ArticulationFrame], t: f64) -> (Vec<V3>, Vec<f64>) {
     (pos, act)
 }
 
-/// Stiffness of the re-simulation's tooth stop per lower incisor node (dyne/cm): against the
-/// jaw closers' and tongue muscles' forces the incisors stay within a few hundredths of a
-/// millimetre of the occlusion limit (0.010 mm statically under TEa 1 + MP 0.8, which close
-/// the unstopped jaw 12.6 mm through the teeth, `tests/model_tooth_stop.rs`; at most 0.03 mm
-/// in arctic_a0007's re-simulation, session 20).
-pub const TOOTH_STOP_STIFFNESS: f64 = 1e8;
+/// Stiffness of the re-simulation's tooth stop (the model's
+/// [`crate::model::params::TOOTH_STOP_STIFFNESS`]).
+pub const TOOTH_STOP_STIFFNESS: f64 = crate::model::params::TOOTH_STOP_STIFFNESS;
 
 /// Run the targets + re-simulation stage and write its results into `inversion`.
 pub fn resimulate(

@@ -114,6 +114,13 @@ pub const CONTACT_STIFFNESS: f64 = 2.0e6;
 pub const CONTACT_MARGIN: f64 = 0.0;
 /// *vtinv*: condyle path penalty (dyne/cm), Eq. 11's third term.
 pub const CONDYLE_STIFFNESS: f64 = 1.0e9;
+/// *vtinv*: stiffness of the optional tooth stop per lower incisor node (dyne/cm;
+/// [`super::ToothStop`], used by the inversion's re-simulation and by `simulate` /
+/// `articulate --tooth-stop`): against the jaw closers' and tongue muscles' forces the
+/// incisors stay within a few hundredths of a millimetre of the occlusion limit (0.010 mm
+/// statically under TEa 1 + MP 0.8, which close the unstopped jaw 12.6 mm through the teeth,
+/// `tests/model_tooth_stop.rs`; at most 0.03 mm in arctic_a0007's re-simulation, session 20).
+pub const TOOTH_STOP_STIFFNESS: f64 = 1.0e8;
 /// *vtinv*: symmetry pin of midsagittal z (dyne/cm); carries no force in symmetric states.
 pub const SYMMETRY_STIFFNESS: f64 = 1.0e6;
 
