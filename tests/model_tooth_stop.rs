@@ -11,10 +11,11 @@ use vtinv::model::{
     static_equilibrium, Model, Simulator, SimulatorSettings, Speaker, StaticSettings, StaticStatus,
 };
 
-/// The stop's limit against the tract's (the same piecewise-linear function, written twice):
-/// round-off only (cm).
-const LIMIT_ABS_TOL_CM: f64 = 1e-12;
-/// The tract's slope is a one-sided difference over 1e-6 cm (cm per cm).
+/// Continuity of the limit at its kinks: the change over 2e-9 cm of x, at most the ramp's
+/// slope (2) times that plus round-off (cm); a step would be the 0.4 cm between the levels.
+const KINK_JUMP_TOL_CM: f64 = 1e-8;
+/// The slope against a central difference of the limit over 2e-6 cm (exact for a linear
+/// piece up to round-off).
 const SLOPE_ABS_TOL: f64 = 1e-6;
 /// The closed jaw without the stop (premise: the model's known defect, about 1 cm) ...
 const UNSTOPPED_THROUGH_MIN_MM: f64 = 5.0;
@@ -41,29 +42,40 @@ fn clench(model: &Model) -> Vec<f64> {
 }
 
 #[test]
-fn stop_limit_is_the_tracts_occlusion_limit() {
-    let (_, _, grid) = speaker_model_grid();
+fn stop_limit_is_the_occlusion_limit_continuous_with_its_slope() {
+    let (speaker, _, grid) = speaker_model_grid();
     let stop = grid.tooth_stop(TOOTH_STOP_STIFFNESS);
-    assert!(stop.ramp_start_x < stop.ramp_end_x && stop.low_y < stop.high_y);
-    // From 1.5 cm behind the ramp to 0.5 cm in front of it, off the kinks.
-    let mut x = stop.ramp_start_x - 1.5 + 0.0123;
-    let mut checked = 0;
-    while x < stop.ramp_end_x + 0.5 {
-        let (y, slope) = stop.limit(x);
-        let y_tract = grid.occlusion_limit_y_cm(x);
-        assert!(
-            (y - y_tract).abs() <= LIMIT_ABS_TOL_CM,
-            "x {x}: stop {y}, tract {y_tract}"
-        );
-        let slope_tract = grid.occlusion_limit_slope(x);
-        assert!(
-            (slope - slope_tract).abs() <= SLOPE_ABS_TOL,
-            "x {x}: slope {slope} vs {slope_tract}"
-        );
-        x += 0.01;
-        checked += 1;
+    // The levels: the overbite above the upper tip well behind it, the edge clearance below
+    // it at the edge (TractSettings' 0.3 cm overbite).
+    let overbite = TractSettings::for_speaker(&speaker).max_overbite_cm;
+    assert!((stop.high_y - stop.low_y) > overbite);
+    let ramp_back = stop.upper_tip_x - stop.edge_zone_cm - stop.ramp_cm;
+    let ramp_front = stop.upper_tip_x - stop.edge_zone_cm;
+    assert_eq!(stop.limit(ramp_back - 0.5), (stop.high_y, 0.0));
+    assert_eq!(stop.limit(stop.upper_tip_x + 0.2), (stop.low_y, 0.0));
+    // Continuous at both kinks.
+    for kink in [ramp_back, ramp_front] {
+        let jump = stop.limit(kink + 1e-9).0 - stop.limit(kink - 1e-9).0;
+        assert!(jump.abs() <= KINK_JUMP_TOL_CM, "jump {jump} at x = {kink}");
     }
-    assert!(checked > 200);
+    // The slope is the limit's derivative, and the tract uses this very limit.
+    let mut x = ramp_back - 1.0 + 0.0123;
+    let mut on_ramp = 0;
+    while x < stop.upper_tip_x + 0.5 {
+        let (y, slope) = stop.limit(x);
+        let h = 1e-6;
+        if (x - ramp_back).abs() > h && (x - ramp_front).abs() > h {
+            let fd = (stop.limit(x + h).0 - stop.limit(x - h).0) / (2.0 * h);
+            assert!(
+                (slope - fd).abs() <= SLOPE_ABS_TOL,
+                "x {x}: slope {slope} vs {fd}"
+            );
+            on_ramp += usize::from(slope != 0.0);
+        }
+        assert_eq!(grid.occlusion_limit_y_cm(x), y, "x {x}");
+        x += 0.01;
+    }
+    assert!(on_ramp >= 15, "{on_ramp} points on the ramp");
 }
 
 #[test]

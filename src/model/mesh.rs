@@ -211,34 +211,41 @@ pub struct Body {
 
 /// A one-sided penalty that keeps the lower incisor nodes (`jaw_node(side, 0)`) below the
 /// occlusion limit of the upper teeth: the paper's model has no tooth contact, and its jaw
-/// closers and tongue muscles close it through the teeth. The limit is the piecewise-linear
-/// function of x that the tract uses (`TractGrid::occlusion_limit_y_cm`): `high_y` while the
-/// tip is behind `ramp_start_x` (overbite), `low_y` from `ramp_end_x` on (edge to edge),
-/// linear in between. Energy `stiffness` g² / 2 per node for g = y - limit(x) > 0.
+/// closers and tongue muscles close it through the teeth. [`ToothStop::limit`] is the limit
+/// the tract itself uses (`TractGrid::occlusion_limit_y_cm` calls it): `high_y` (overbite)
+/// while the lower tip is at least `edge_zone_cm + ramp_cm` behind the upper tip, `low_y`
+/// (edge to edge) within `edge_zone_cm` of it, linear in between. Energy `stiffness` g² / 2
+/// per node for g = y - limit(x) > 0 (stiffness 0: the limit alone, no force).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ToothStop {
-    /// Where the ramp from the overbite level down to the edge level starts (cm).
-    pub ramp_start_x: f64,
-    /// Where it ends (cm, > `ramp_start_x`).
-    pub ramp_end_x: f64,
-    /// Highest incisor y behind the ramp (cm).
+    /// x of the upper incisor tip (cm).
+    pub upper_tip_x: f64,
+    /// Highest lower-incisor y well behind the upper tip (cm).
     pub high_y: f64,
-    /// Highest incisor y in front of it (cm).
+    /// Highest lower-incisor y near or in front of it (cm).
     pub low_y: f64,
+    /// Distance behind the upper tip within which the limit is `low_y` (cm).
+    pub edge_zone_cm: f64,
+    /// Length of the ramp from `low_y` up to `high_y` behind the edge zone (cm, > 0).
+    pub ramp_cm: f64,
     /// Penalty stiffness per incisor node (dyne/cm).
     pub stiffness: f64,
 }
 
 impl ToothStop {
-    /// The limit at `x` and its slope (right-hand derivative at the kinks).
+    /// The limit at `x` and its slope d(limit)/dx (0 on the flat parts, also at the kinks).
     pub fn limit(&self, x: f64) -> (f64, f64) {
-        if x < self.ramp_start_x {
+        let behind = self.upper_tip_x - x; // how far the lower tip is behind the upper tip
+        if behind >= self.edge_zone_cm + self.ramp_cm {
             (self.high_y, 0.0)
-        } else if x >= self.ramp_end_x {
+        } else if behind <= self.edge_zone_cm {
             (self.low_y, 0.0)
         } else {
-            let slope = (self.low_y - self.high_y) / (self.ramp_end_x - self.ramp_start_x);
-            (self.high_y + slope * (x - self.ramp_start_x), slope)
+            let rise = self.high_y - self.low_y;
+            (
+                self.low_y + rise * (behind - self.edge_zone_cm) / self.ramp_cm,
+                -rise / self.ramp_cm,
+            )
         }
     }
 }

@@ -577,19 +577,10 @@ impl TractGrid {
         }
     }
 
-    /// Highest lower-incisor tip allowed by the upper teeth at horizontal position `x`.
+    /// Highest lower-incisor tip allowed by the upper teeth at horizontal position `x` (the
+    /// [`ToothStop`] limit, one definition for the area function and the mechanical stop).
     fn incisor_limit_y(&self, x: f64) -> f64 {
-        let u = self.upper_incisor;
-        let overbite = u.y + self.settings.max_overbite_cm;
-        let edge = u.y - EDGE_CLEARANCE_CM;
-        let behind = u.x - x; // how far the lower tip is behind the upper tip
-        if behind >= EDGE_ZONE_CM + OVERLAP_RAMP_CM {
-            overbite
-        } else if behind <= EDGE_ZONE_CM {
-            edge
-        } else {
-            edge + (overbite - edge) * (behind - EDGE_ZONE_CM) / OVERLAP_RAMP_CM
-        }
+        self.tooth_stop(0.0).limit(x).0
     }
 
     /// How far (cm) the mechanical model's lower incisor tip (midsagittal) is above the
@@ -609,10 +600,11 @@ impl TractGrid {
     pub fn tooth_stop(&self, stiffness: f64) -> ToothStop {
         let u = self.upper_incisor;
         ToothStop {
-            ramp_start_x: u.x - EDGE_ZONE_CM - OVERLAP_RAMP_CM,
-            ramp_end_x: u.x - EDGE_ZONE_CM,
+            upper_tip_x: u.x,
             high_y: u.y + self.settings.max_overbite_cm,
             low_y: u.y - EDGE_CLEARANCE_CM,
+            edge_zone_cm: EDGE_ZONE_CM,
+            ramp_cm: OVERLAP_RAMP_CM,
             stiffness,
         }
     }
