@@ -60,6 +60,13 @@ const MAX_OVERALL_MEAN_RMSE_MM: f64 = 2.2;
 /// The same with every task's frames pooled per pellet and dimension before r is taken
 /// (session 17: 0.869 with the shipped codebook): a regression bound.
 const MIN_POOLED_MEAN_R: f64 = 0.8;
+/// Pooled over the ten tasks, the T1-T4 errors within 2 x the shape uncertainty at least this
+/// fraction of the pellet frames, and Pearson r of uncertainty and error at least this:
+/// regression bounds (session 21: 77 % and r 0.35; the round trip's sequences give 95-96 % and
+/// 0.72-0.73, `tests/inverse_roundtrip.rs`). The uncertainty is an ambiguity figure of the
+/// formants, and these tasks' errors are partly a bias it does not see.
+const MIN_POOLED_UNCERTAINTY_COVERED: f64 = 0.65;
+const MIN_POOLED_UNCERTAINTY_R: f64 = 0.2;
 /// Over the ten tasks, T1-T4 mean RMSE after the tongue-region affine correction fitted on the
 /// other tasks (session 11: 1.76 mm, against 1.88 mm raw; the fitted maps are mostly a shift,
 /// about 1.2 mm forward and 1.8 mm down).
@@ -333,6 +340,36 @@ fn one_task_with_wav_then_the_same_inversion_as_estimate() {
             "{p:?} vs {q:?}"
         );
     }
+    // The shape uncertainty is read back from the JSON: the same calibration figures.
+    let u1 = r["uncertainty"]
+        .as_array()
+        .expect("the report has the uncertainty scores");
+    let names: Vec<&str> = u1.iter().map(|u| u["pellet"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        ["T1", "T2", "T3", "T4", "MNI", "MNM", "UL", "LL"][..u1.len()]
+    );
+    assert!(u1.len() >= 4, "{u1:?}");
+    for u in u1 {
+        let (c, m) = (
+            u["covered"].as_f64().unwrap(),
+            u["mean_uncertainty_mm"].as_f64().unwrap(),
+        );
+        assert!((0.0..=1.0).contains(&c) && m > 0.0 && m.is_finite(), "{u}");
+    }
+    let u2 = r2["uncertainty"].as_array().unwrap();
+    assert_eq!(u1.len(), u2.len());
+    for (a, b) in u1.iter().zip(u2) {
+        assert_eq!(a["frames"], b["frames"], "{a} vs {b}");
+        for k in ["covered", "mean_uncertainty_mm", "mean_error_mm"] {
+            let (x, y) = (a[k].as_f64().unwrap(), b[k].as_f64().unwrap());
+            assert!((x - y).abs() < 1e-9, "{k}: {a} vs {b}");
+        }
+    }
+    assert!(
+        stdout.contains("shape uncertainty, T1-T4: error within 2 x"),
+        "{stdout}"
+    );
     assert!(r2["outline_distances"].is_null());
     assert!(r2["outline_note"]
         .as_str()
@@ -497,6 +534,23 @@ fn speaker_folder_gives_a_table_with_every_task() {
         (MIN_POOLED_MEAN_R..=1.0).contains(&pooled_r),
         "pooled r {pooled_r}"
     );
+    // The shape uncertainty against the error, pooled over the tasks (README, Inversion →
+    // Uncertainty).
+    let line = stdout
+        .lines()
+        .find(|l| l.contains("shape uncertainty (pooled over the"))
+        .unwrap_or_else(|| panic!("no uncertainty line: {stdout}"));
+    let after = |key: &str| -> f64 {
+        line.split(key)
+            .nth(1)
+            .and_then(|t| t.split([' ', ',', ')', '%']).find(|w| !w.is_empty()))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("no {key:?} in {line}"))
+    };
+    let (covered, spread_r) = (after("uncertainty in ") / 100.0, after(", r "));
+    eprintln!("pooled shape uncertainty: {covered:.2} covered, r {spread_r:.2}");
+    assert!(covered >= MIN_POOLED_UNCERTAINTY_COVERED, "{line}");
+    assert!(spread_r >= MIN_POOLED_UNCERTAINTY_R, "{line}");
     // The cross-validated tongue correction: each task fitted on the nine others, never on
     // itself (tests/eval_align.rs checks that), and reported next to the raw scores.
     let mut cv_rmse = 0.0;

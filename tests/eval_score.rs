@@ -382,3 +382,94 @@ fn pooled_r_counts_the_differences_between_tasks() {
         .collect();
     assert!(score_pooled(&[(&late, &ma)], &settings).is_err());
 }
+
+/// The shape uncertainty is scored against the error at the XRMB frames: a constant 0.5 mm
+/// error is covered (within 2 x) where the uncertainty is 0.3 mm and not where it is 0.2 mm.
+#[test]
+fn uncertainty_coverage_counts_errors_within_twice_the_uncertainty() {
+    use vtinv::eval::{score_uncertainty, uncertainty_pairs, SpreadTrack};
+    let truth = tracks([0.0, 0.0]);
+    let measured = synth_txy(&truth, &opts()).unwrap();
+    let est = tracks([0.03, 0.04]); // 0.5 mm off everywhere
+    let t1 = &est[Pellet::T1.index()];
+    let spread = SpreadTrack {
+        pellet: Pellet::T1,
+        times_s: t1.times_s.clone(),
+        // 0.3 mm before 0.5 s, 0.2 mm after, none in the last 0.1 s.
+        spread_cm: t1
+            .times_s
+            .iter()
+            .map(|&t| (t < 0.9).then_some(if t < 0.5 { 0.03 } else { 0.02 }))
+            .collect(),
+    };
+    let settings = ScoreSettings::default();
+    let pairs = uncertainty_pairs(t1, &spread, &measured, &settings).unwrap();
+    assert!(!pairs.is_empty());
+    for (u, e) in &pairs {
+        assert!((e - 0.5).abs() < 1e-9, "{e}");
+        assert!((0.2 - 1e-12..=0.3 + 1e-12).contains(u), "{u}");
+    }
+    let expected = pairs.iter().filter(|(u, e)| *e <= 2.0 * u).count() as f64 / pairs.len() as f64;
+    let scores =
+        score_uncertainty(&est, std::slice::from_ref(&spread), &measured, &settings).unwrap();
+    assert_eq!(scores.len(), 1);
+    let s = &scores[0].score;
+    assert_eq!(scores[0].pellet, Pellet::T1);
+    assert_eq!(s.frames, pairs.len());
+    assert!((s.covered - expected).abs() < 1e-12);
+    // About 0.5 of the 0-0.9 s span has the larger uncertainty.
+    assert!((s.covered - 0.5 / 0.9).abs() < 0.05, "{s:?}");
+    assert!((s.mean_error_mm - 0.5).abs() < 1e-9);
+    // The frames after 0.9 s have no uncertainty and are not counted.
+    let scored = score(&est, &measured, &settings).unwrap();
+    let t1_frames = scored
+        .pellets
+        .iter()
+        .find(|p| p.pellet == Pellet::T1)
+        .unwrap()
+        .frames;
+    assert!(s.frames < t1_frames, "{} vs {t1_frames}", s.frames);
+    // A constant error has no correlation with the uncertainty.
+    assert_eq!(s.r, None);
+
+    // Bad uncertainty tracks are refused, naming the pellet.
+    for bad in [f64::NAN, -0.01, f64::INFINITY] {
+        let mut b = spread.clone();
+        b.spread_cm[3] = Some(bad);
+        let e = uncertainty_pairs(t1, &b, &measured, &settings)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("uncertainty of T1"), "{e}");
+    }
+    let mut short = spread.clone();
+    short.spread_cm.pop();
+    assert!(uncertainty_pairs(t1, &short, &measured, &settings).is_err());
+}
+
+/// `invert --out` results carry the uncertainty per frame; it is read in cm, and a value that
+/// is not a distance is refused with the frame and point.
+#[test]
+fn estimate_json_reads_the_uncertainty() {
+    use std::path::Path;
+    use vtinv::eval::Estimate;
+    let json = |u: &str| {
+        format!(
+            r#"{{"frames":[{{"time_s":0.0,"points_mm":{{"T1":[1,2]}},"uncertainty":{{"candidates":5,"points_mm":{{"T1":{u}}}}}}},{{"time_s":0.1,"points_mm":{{"T1":[1,2]}}}}]}}"#
+        )
+    };
+    let p = Path::new("r.json");
+    let est = Estimate::parse_json(&json("1.5"), p).unwrap();
+    assert_eq!(est.spreads.len(), 1);
+    assert_eq!(est.spreads[0].pellet, Pellet::T1);
+    assert_eq!(est.spreads[0].spread_cm, vec![Some(0.15), None]);
+    for bad in ["-1", "1e9"] {
+        let e = Estimate::parse_json(&json(bad), p).unwrap_err().to_string();
+        assert!(
+            e.contains("frame 0") && e.contains("uncertainty of T1"),
+            "{e}"
+        );
+    }
+    // Without uncertainties (results of earlier versions) there are no spreads.
+    let old = r#"{"frames":[{"time_s":0.0,"points_mm":{"T1":[1,2]}}]}"#;
+    assert!(Estimate::parse_json(old, p).unwrap().spreads.is_empty());
+}

@@ -87,12 +87,44 @@ fn outputs_follow_the_documented_format() {
             let xy = pts[p].as_array().unwrap();
             assert!(xy[0].as_f64().unwrap().is_finite() && xy[1].as_f64().unwrap().is_finite());
         }
+        // The shape uncertainty of every output point, over at least the minimum of
+        // candidates (README, Inversion → Uncertainty).
+        let u = &f["uncertainty"];
+        assert!(
+            u["candidates"].as_u64().unwrap() as usize
+                >= vtinv::inverse::uncertainty::MIN_PLAUSIBLE_CANDIDATES,
+            "{u}"
+        );
+        for p in ["T1", "T2", "T3", "T4", "MNI", "MNM", "UL", "LL"] {
+            let v = u["points_mm"][p].as_f64().unwrap();
+            assert!(v.is_finite() && v >= 0.0, "{p}: {u}");
+        }
         // Shapes stay physiological: volumes within the model's constraint.
         assert!(f["max_volume_error"].as_f64().unwrap() < MAX_VOLUME_ERROR);
         assert!(f["dynamic"]["formants_model_hz"].is_array());
         // The jaw-through-teeth defect is reported, never hidden (0 when the jaw is clear).
         assert!(f["jaw_through_teeth_mm"].as_f64().unwrap() >= 0.0);
     }
+    // Frames not inverted from their own formants have no uncertainty; the summary's mean is
+    // that of the static frames.
+    assert!(frames
+        .iter()
+        .filter(|f| f["source"] != "static")
+        .all(|f| f["uncertainty"].is_null()));
+    let mean_u = statics
+        .iter()
+        .map(|f| {
+            ["T1", "T2", "T3", "T4"]
+                .iter()
+                .map(|p| f["uncertainty"]["points_mm"][p].as_f64().unwrap())
+                .sum::<f64>()
+                / 4.0
+        })
+        .sum::<f64>()
+        / statics.len() as f64;
+    let summary_u = r["summary"]["mean_tongue_uncertainty_mm"].as_f64().unwrap();
+    assert!((mean_u - summary_u).abs() < 1e-9, "{mean_u} vs {summary_u}");
+    assert!(stdout.contains("shape uncertainty (T1-T4"), "{stdout}");
     // The summary counts those frames.
     let through = statics
         .iter()
@@ -1078,6 +1110,10 @@ fn a_folder_is_inverted_file_by_file() {
     );
     let f2: f64 = col(&rows[1], "f2_error_pct").parse().unwrap();
     assert!((f2 - a["summary"]["mean_formant_error_pct"][1].as_f64().unwrap()).abs() < 0.006);
+    let u: f64 = col(&rows[1], "tongue_uncertainty_mm").parse().unwrap();
+    assert!((u - a["summary"]["mean_tongue_uncertainty_mm"].as_f64().unwrap()).abs() < 0.006);
+    assert_eq!(col(&rows[2], "tongue_uncertainty_mm"), "");
+    assert!(rows.iter().all(|r| r.len() == header.len()), "{summary}");
     assert_eq!(col(&rows[4], "voiced_frames"), "0");
     assert!(
         col(&rows[4], "message").contains("no voiced"),

@@ -20,7 +20,9 @@ mod common;
 use vtinv::analysis::{analyse_samples, AnalysisSettings};
 use vtinv::codebook::ModelForward;
 use vtinv::control::TargetSequence;
+use vtinv::eval::score::pearson;
 use vtinv::inverse::groundtruth::{declining_f0, generate, ROUND_TRIP_SEQUENCES};
+use vtinv::inverse::uncertainty::MIN_PLAUSIBLE_CANDIDATES;
 use vtinv::inverse::{invert, InversionSettings, Problem, Source};
 use vtinv::model::Speaker;
 
@@ -53,6 +55,16 @@ const MAX_DYNAMIC_POINT_ERROR_MM: f64 = 2.8;
 /// Median relative F1 and F2 misfit against the measured tracks at most.
 const MAX_MEDIAN_F12_MISFIT: f64 = 0.03;
 
+/// The shape uncertainty ([`vtinv::inverse::uncertainty`]) is checked against the true
+/// error: a tongue point's error is within this many times its uncertainty ...
+const CALIBRATION_FACTOR: f64 = 2.0;
+/// ... for at least this fraction of the points (a spread that understates the ambiguity
+/// fails it; measured in session 21: a-i-a 95 %, e-o 96 %) ...
+const MIN_POINTS_WITHIN_CALIBRATION: f64 = 0.85;
+/// ... and frames with a larger uncertainty have larger errors: Pearson r over the static
+/// frames of their T1-T4 means at least this (measured: a-i-a 0.73, e-o 0.72).
+const MIN_SPREAD_ERROR_CORRELATION: f64 = 0.5;
+
 /// Static T1-T4 bound (mm) of each of [`ROUND_TRIP_SEQUENCES`], in its order.
 const STATIC_BOUNDS_MM: [f64; 2] = [AIA_STATIC_POINT_ERROR_MM, EO_STATIC_POINT_ERROR_MM];
 
@@ -84,11 +96,29 @@ fn inversion_of_model_generated_speech() {
         let mut vs_true = [0.0; 4];
         let mut f12 = Vec::new();
         let mut frames = 0;
+        // Shape uncertainty against the actual error: per frame (T1-T4 means) and per point.
+        let (mut frame_spread, mut frame_error) = (Vec::new(), Vec::new());
+        let (mut points_within, mut points) = (0usize, 0usize);
+        let mut at_minimum = 0usize;
         for f in inv.frames.iter().filter(|f| f.source == Source::Static) {
             frames += 1;
             let truth = gt.points_mm_at(&fw, f.time_s);
             let est = f.points_mm.as_ref().unwrap();
             let dynamic = &f.dynamic.as_ref().unwrap().points_mm;
+            let u = f
+                .uncertainty
+                .as_ref()
+                .unwrap_or_else(|| panic!("{label}: a static frame without its uncertainty"));
+            at_minimum += usize::from(u.candidates == MIN_PLAUSIBLE_CANDIDATES);
+            let mut frame_e = 0.0;
+            for p in ["T1", "T2", "T3", "T4"] {
+                let e = dist(truth[p], est[p]);
+                frame_e += e / 4.0;
+                points += 1;
+                points_within += usize::from(e <= CALIBRATION_FACTOR * u.points_mm[p]);
+            }
+            frame_spread.push(u.tongue_mm().unwrap());
+            frame_error.push(frame_e);
             for p in ["T1", "T2", "T3", "T4"] {
                 e_static += dist(truth[p], est[p]);
                 e_dyn += dist(truth[p], dynamic[p]);
@@ -126,6 +156,26 @@ fn inversion_of_model_generated_speech() {
             tracker
                 .map(|v| format!("{:.1}", v / frames as f64))
                 .join(" / ")
+        );
+        let spread_r = pearson(&frame_spread, &frame_error).unwrap();
+        let within = points_within as f64 / points as f64;
+        println!(
+            "{label}: shape uncertainty T1-T4 {:.2} mm mean (error {:.2} mm), r(spread, error) \
+             over frames {spread_r:.2}, points within {CALIBRATION_FACTOR} x spread {:.0} %, \
+             frames at the minimum of {MIN_PLAUSIBLE_CANDIDATES} candidates {at_minimum} of {frames}",
+            frame_spread.iter().sum::<f64>() / frames as f64,
+            frame_error.iter().sum::<f64>() / frames as f64,
+            100.0 * within
+        );
+        assert!(
+            spread_r >= MIN_SPREAD_ERROR_CORRELATION,
+            "{label}: the shape uncertainty does not follow the error (r = {spread_r:.2})"
+        );
+        assert!(
+            within >= MIN_POINTS_WITHIN_CALIBRATION,
+            "{label}: only {:.0} % of the tongue points within {CALIBRATION_FACTOR} x their \
+             uncertainty",
+            100.0 * within
         );
         let med = common::median(f12);
         assert!(

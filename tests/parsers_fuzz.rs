@@ -721,6 +721,15 @@ fn estimate_json() -> impl Strategy<Value = String> {
                     .map(|(n, (x, y))| (n.to_string(), serde_json::json!([x, y])))
                     .collect();
                 f["points_mm"] = serde_json::Value::Object(m);
+                // Static frames carry their shape uncertainty (some frames of a result do).
+                if !((t * 1000.0) as usize).is_multiple_of(3) {
+                    let u: serde_json::Map<String, serde_json::Value> = names
+                        .iter()
+                        .enumerate()
+                        .map(|(k, n)| (n.to_string(), serde_json::json!(0.5 + k as f64 + t)))
+                        .collect();
+                    f["uncertainty"] = serde_json::json!({ "candidates": 5, "points_mm": u });
+                }
             }
             out.push(f);
         }
@@ -781,6 +790,15 @@ fn check_evaluate(est: &Estimate, pal: Option<&[[f64; 2]]>, pha: Option<&[[f64; 
                 "non-finite score {p:?}"
             );
         }
+        for u in ev.uncertainty.iter().flatten() {
+            let s = &u.score;
+            assert!(
+                s.mean_uncertainty_mm.is_finite()
+                    && s.mean_error_mm.is_finite()
+                    && (0.0..=1.0).contains(&s.covered),
+                "bad uncertainty score {u:?}"
+            );
+        }
     }
 }
 
@@ -795,6 +813,10 @@ proptest! {
             for t in &est.tracks {
                 prop_assert!(t.times_s.windows(2).all(|w| w[1] > w[0]));
                 prop_assert_eq!(t.times_s.len(), t.points.len());
+            }
+            for s in &est.spreads {
+                prop_assert_eq!(s.times_s.len(), s.spread_cm.len());
+                prop_assert!(s.spread_cm.iter().flatten().all(|v| v.is_finite() && *v >= 0.0));
             }
             check_evaluate(&est, None, None);
         }

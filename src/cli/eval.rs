@@ -549,7 +549,41 @@ fn task_text(ev: &Evaluation) -> String {
         fmt_opt(ev.scores.tongue_mean_r, 3),
         fmt_opt(ev.scores.tongue_mean_rmse_mm, 2)
     );
+    let one = [(
+        ev.aligned.as_slice(),
+        ev.aligned_spreads.as_slice(),
+        &ev.measured,
+    )];
+    uncertainty_line(&mut text, "", &one);
     text
+}
+
+/// The T1-T4 line of how the estimate's shape uncertainty foretold its error, when the
+/// estimate has one.
+fn uncertainty_line(
+    text: &mut String,
+    scope: &str,
+    tasks: &[(
+        &[vtinv::eval::PelletTrack],
+        &[vtinv::eval::SpreadTrack],
+        &vtinv::eval::Txy,
+    )],
+) {
+    let score =
+        vtinv::eval::pooled_uncertainty(tasks, &Pellet::TONGUE, &EvalSettings::default().score);
+    if let Ok(Some(u)) = score {
+        outln!(
+            text,
+            "  shape uncertainty{scope}, T1-T4: error within {} x the uncertainty in {:.0} % of \
+             {} pellet frames (mean uncertainty {:.2} mm, mean error {:.2} mm, r {})",
+            vtinv::eval::UNCERTAINTY_COVERAGE_FACTOR,
+            100.0 * u.covered,
+            u.frames,
+            u.mean_uncertainty_mm,
+            u.mean_error_mm,
+            fmt_opt(u.r, 2)
+        );
+    }
 }
 
 /// The table of a folder on stdout.
@@ -621,6 +655,21 @@ fn summary_text(dir: &Path, evals: &[Evaluation], skipped: &[(String, String)]) 
             fmt_opt(p.tongue_mean_rmse_mm, 2)
         );
     }
+    let with_spreads: Vec<_> = evals
+        .iter()
+        .map(|e| {
+            (
+                e.aligned.as_slice(),
+                e.aligned_spreads.as_slice(),
+                &e.measured,
+            )
+        })
+        .collect();
+    uncertainty_line(
+        &mut text,
+        &format!(" (pooled over the {} tasks)", evals.len()),
+        &with_spreads,
+    );
     for (task, why) in skipped {
         outln!(text, "  {task:<10}  skipped: {why}");
     }

@@ -407,6 +407,14 @@ pub(super) fn summary(inv: &Inversion, input: &Path, duration_s: f64) -> String 
     if let Some(d) = &s.dynamic_mean_formant_error_pct {
         outln!(text, "  mean formant misfit F1-F4 (dynamic): {}", fmt(d));
     }
+    if let Some(u) = s.mean_tongue_uncertainty_mm {
+        outln!(
+            text,
+            "  shape uncertainty (T1-T4 spread of the codebook shapes that fit the formants as \
+             well, within {:.0} %): {u:.1} mm mean (per frame: \"uncertainty\" in --out)",
+            100.0 * inv.settings.uncertainty_formant_accuracy
+        );
+    }
     if !inv.targets.is_empty() {
         outln!(text, "  targets: {}", inv.targets.len() / 3);
     }

@@ -27,7 +27,8 @@ use super::invert::{Completion, InvertArgs, RunSettings};
 /// Header of `summary.csv`: one row per WAV of the folder.
 pub const SUMMARY_CSV_HEADER: &str = "file,status,duration_s,frames,voiced_frames,\
 inverted_frames,f1_error_pct,f2_error_pct,f3_error_pct,f4_error_pct,vowel_frames,\
-vowel_f1_error_pct,vowel_f2_error_pct,vowel_f3_error_pct,vowel_f4_error_pct,labels,message";
+vowel_f1_error_pct,vowel_f2_error_pct,vowel_f3_error_pct,vowel_f4_error_pct,\
+tongue_uncertainty_mm,labels,message";
 
 /// The `.wav` entries of `dir` (extension in any case), sorted by name: regular files, and
 /// the others (a dangling link, a FIFO, a folder called `x.wav`), which are listed as skipped.
@@ -104,6 +105,7 @@ fn summary_row(file: &str, inv: &Inversion, duration_s: f64, labels: Option<&Pat
         }
         None => row += ",,,,,",
     }
+    row += &format!(",{}", fmt_opt(s.mean_tongue_uncertainty_mm, 2));
     let labels = labels.map_or(String::new(), |p| p.display().to_string());
     let note = s.note.clone().unwrap_or_default();
     row += &format!(",{},{}", csv_phone(&labels), csv_phone(&note));
@@ -114,7 +116,7 @@ fn skipped_row(file: &str, reason: &str) -> String {
     format!(
         "{},skipped{},{}",
         csv_phone(file),
-        ",".repeat(14),
+        ",".repeat(15),
         csv_phone(reason)
     )
 }

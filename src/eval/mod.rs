@@ -39,8 +39,10 @@ pub use run::{
     FolderTask, PalateInputs, TaskFiles,
 };
 pub use score::{
-    outline_distances, paired_frames, point_to_polyline_distance, resample_track, score,
-    score_pooled, DimScore, OutlineScore, PelletScore, PooledScore, ScoreReport, ScoreSettings,
+    outline_distances, paired_frames, point_to_polyline_distance, pooled_uncertainty,
+    resample_track, score, score_pooled, score_uncertainty, uncertainty_pairs, uncertainty_score,
+    DimScore, OutlineScore, PelletScore, PelletUncertainty, PooledScore, ScoreReport,
+    ScoreSettings, SpreadTrack, UncertaintyScore, UNCERTAINTY_COVERAGE_FACTOR,
 };
 pub use xrmb::{
     parse_pal, parse_pha, parse_txy, read_pal, read_pha, read_txy, write_pal, write_pha, write_txy,

@@ -33,7 +33,10 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::align::{align_palate, AlignSettings, Alignment};
-use super::score::{outline_distances, score, OutlineScore, ScoreReport, ScoreSettings};
+use super::score::{
+    outline_distances, score, score_uncertainty, OutlineScore, PelletUncertainty, ScoreReport,
+    ScoreSettings, SpreadTrack,
+};
 use super::xrmb::{Pellet, PelletTrack, Point, Txy};
 use super::EvalError;
 use crate::inverse::Inversion;
@@ -56,29 +59,57 @@ pub struct Estimate {
     pub tracks: Vec<PelletTrack>,
     /// Tongue outlines (midsagittal upper surface, cm) at increasing times, when known.
     pub outlines: Option<(Vec<f64>, Vec<Vec<Point>>)>,
+    /// The shape uncertainty of each pellet that has one (`invert`'s per-frame
+    /// `uncertainty`), cm; empty when the estimate has none.
+    pub spreads: Vec<SpreadTrack>,
+}
+
+/// Per pellet present in any frame's map, its values over the frames (`convert`ed from mm to
+/// cm), `None` in frames without it.
+fn per_pellet<V, W>(
+    maps: &[Option<&BTreeMap<String, V>>],
+    convert: impl Fn(&V) -> W,
+) -> Vec<(Pellet, Vec<Option<W>>)> {
+    Pellet::ALL
+        .iter()
+        .filter(|p| {
+            maps.iter()
+                .any(|m| m.is_some_and(|m| m.contains_key(p.name())))
+        })
+        .map(|&p| {
+            let values = maps
+                .iter()
+                .map(|m| m.and_then(|m| m.get(p.name())).map(&convert))
+                .collect();
+            (p, values)
+        })
+        .collect()
+}
+
+fn spreads_from_frames(
+    times: &[f64],
+    spreads: &[Option<&BTreeMap<String, f64>>],
+) -> Vec<SpreadTrack> {
+    per_pellet(spreads, |v| v / 10.0)
+        .into_iter()
+        .map(|(pellet, spread_cm)| SpreadTrack {
+            pellet,
+            times_s: times.to_vec(),
+            spread_cm,
+        })
+        .collect()
 }
 
 fn tracks_from_points(
     times: &[f64],
     points: &[Option<&BTreeMap<String, [f64; 2]>>],
 ) -> Vec<PelletTrack> {
-    Pellet::ALL
-        .iter()
-        .filter(|p| {
-            points
-                .iter()
-                .any(|m| m.is_some_and(|m| m.contains_key(p.name())))
-        })
-        .map(|&p| PelletTrack {
-            pellet: p,
+    per_pellet(points, |v| [v[0] / 10.0, v[1] / 10.0])
+        .into_iter()
+        .map(|(pellet, points)| PelletTrack {
+            pellet,
             times_s: times.to_vec(),
-            points: points
-                .iter()
-                .map(|m| {
-                    m.and_then(|m| m.get(p.name()))
-                        .map(|v| [v[0] / 10.0, v[1] / 10.0])
-                })
-                .collect(),
+            points,
         })
         .collect()
 }
@@ -112,14 +143,20 @@ impl Estimate {
                 }
             }
         }
+        let spreads: Vec<Option<&BTreeMap<String, f64>>> = inv
+            .frames
+            .iter()
+            .map(|f| f.uncertainty.as_ref().map(|u| &u.points_mm))
+            .collect();
         Estimate {
             tracks: tracks_from_points(&times, &pts),
             outlines: (!ot.is_empty()).then_some((ot, ol)),
+            spreads: spreads_from_frames(&times, &spreads),
         }
     }
 
-    /// Parse an `invert --out` JSON (only `frames[].time_s` and `frames[].points_mm` are
-    /// read); `path` is used in messages.
+    /// Parse an `invert --out` JSON (only `frames[].time_s`, `frames[].points_mm` and, when
+    /// there, `frames[].uncertainty.points_mm` are read); `path` is used in messages.
     pub fn parse_json(text: &str, path: &Path) -> Result<Estimate, EvalError> {
         #[derive(Deserialize)]
         struct File {
@@ -130,6 +167,12 @@ impl Estimate {
             time_s: f64,
             #[serde(default)]
             points_mm: Option<BTreeMap<String, [f64; 2]>>,
+            #[serde(default)]
+            uncertainty: Option<Uncertainty>,
+        }
+        #[derive(Deserialize)]
+        struct Uncertainty {
+            points_mm: BTreeMap<String, f64>,
         }
         let f: File = serde_json::from_str(text).map_err(|e| {
             EvalError::Score(format!(
@@ -166,9 +209,25 @@ impl Estimate {
                 }
             }
         }
+        for (i, fr) in f.frames.iter().enumerate() {
+            for (name, v) in fr.uncertainty.iter().flat_map(|u| &u.points_mm) {
+                if !(v.is_finite() && (0.0..MAX_ESTIMATE_COORD_MM).contains(v)) {
+                    return Err(EvalError::Score(format!(
+                        "{}: frame {i}: the uncertainty of {name} ({v} mm) is not a distance \
+                         in [0, {MAX_ESTIMATE_COORD_MM}) mm",
+                        path.display()
+                    )));
+                }
+            }
+        }
         let pts: Vec<Option<&BTreeMap<String, [f64; 2]>>> =
             f.frames.iter().map(|f| f.points_mm.as_ref()).collect();
         let tracks = tracks_from_points(&times, &pts);
+        let spreads: Vec<Option<&BTreeMap<String, f64>>> = f
+            .frames
+            .iter()
+            .map(|f| f.uncertainty.as_ref().map(|u| &u.points_mm))
+            .collect();
         if tracks.is_empty() {
             return Err(EvalError::Score(format!(
                 "{}: no frame has articulatory points (nothing was inverted)",
@@ -178,6 +237,7 @@ impl Estimate {
         Ok(Estimate {
             tracks,
             outlines: None,
+            spreads: spreads_from_frames(&times, &spreads),
         })
     }
 
@@ -290,6 +350,11 @@ pub struct Evaluation {
     pub outline_distances: Option<Vec<OutlineScore>>,
     /// What `outline_distances` measures, or why it is absent: JSON `outline_note`.
     pub outline_note: Option<String>,
+    /// How well the estimate's shape uncertainty foretold its error, per pellet (in the
+    /// recorded frame: the uncertainty scaled by the alignment); `None` when the estimate has
+    /// no uncertainty: JSON `uncertainty`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<Vec<PelletUncertainty>>,
     /// Problems that did not stop the scoring (e.g. different durations).
     pub warnings: Vec<String>,
     /// Scores after the tongue-region affine correction fitted on the *other* tasks of a
@@ -302,6 +367,9 @@ pub struct Evaluation {
     /// The estimate in the recorded frame (after the alignment), cm.
     #[serde(skip)]
     pub aligned: Vec<PelletTrack>,
+    /// Its uncertainty in the recorded frame (scaled by the alignment), cm.
+    #[serde(skip)]
+    pub aligned_spreads: Vec<SpreadTrack>,
 }
 
 /// Source files of a task (for the report only).
@@ -421,7 +489,29 @@ pub fn evaluate(
             b.max(a)
         ));
     }
+    let aligned_spreads: Vec<SpreadTrack> = estimate
+        .spreads
+        .iter()
+        .map(|s| {
+            let scale = alignment.as_ref().map_or(1.0, |a| a.fit.transform.scale);
+            SpreadTrack {
+                pellet: s.pellet,
+                times_s: s.times_s.clone(),
+                spread_cm: s.spread_cm.iter().map(|v| v.map(|v| v * scale)).collect(),
+            }
+        })
+        .collect();
     let scores = score(&aligned, measured, &settings.score)?;
+    let uncertainty = if aligned_spreads.is_empty() {
+        None
+    } else {
+        Some(score_uncertainty(
+            &aligned,
+            &aligned_spreads,
+            measured,
+            &settings.score,
+        )?)
+    };
     let (outline_distances_mm, outline_note) = match &estimate.outlines {
         Some((times, outlines)) => {
             let outlines: Vec<Vec<Point>> = match &alignment {
@@ -461,10 +551,12 @@ pub fn evaluate(
         scores,
         outline_distances: outline_distances_mm,
         outline_note,
+        uncertainty,
         warnings,
         cross_validated: None,
         measured: measured.clone(),
         aligned,
+        aligned_spreads,
     })
 }
 

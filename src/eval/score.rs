@@ -352,6 +352,170 @@ pub fn score_pooled(
     })
 }
 
+/// The shape uncertainty of one pellet's estimate over time ([`crate::inverse::uncertainty`];
+/// cm, in the frame of the estimate it belongs to), `None` where the estimate has none (frames
+/// not inverted from their own formants).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpreadTrack {
+    /// Which pellet.
+    pub pellet: Pellet,
+    /// Sample times, s (those of the estimate).
+    pub times_s: Vec<f64>,
+    /// One spread per time, cm.
+    pub spread_cm: Vec<Option<f64>>,
+}
+
+/// An error is counted as covered by the uncertainty when it is at most this many times the
+/// uncertainty (about two standard deviations).
+pub const UNCERTAINTY_COVERAGE_FACTOR: f64 = 2.0;
+
+/// How well an estimate's uncertainty foretells its error, over a set of frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UncertaintyScore {
+    /// Frames with an estimate, an uncertainty and a measurement.
+    pub frames: usize,
+    /// Mean uncertainty over them, mm.
+    pub mean_uncertainty_mm: f64,
+    /// Mean Euclidean error over them, mm.
+    pub mean_error_mm: f64,
+    /// Fraction of them whose error is at most [`UNCERTAINTY_COVERAGE_FACTOR`] times the
+    /// uncertainty.
+    pub covered: f64,
+    /// Pearson r of uncertainty and error over them (`None` when either does not move).
+    pub r: Option<f64>,
+}
+
+/// [`UncertaintyScore`] of one pellet (JSON: the pellet's name beside the figures).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PelletUncertainty {
+    /// Which pellet.
+    pub pellet: Pellet,
+    /// Its figures.
+    #[serde(flatten)]
+    pub score: UncertaintyScore,
+}
+
+/// (uncertainty, error) in mm of one pellet at the XRMB frames where the estimate, its
+/// uncertainty (both resampled as in [`paired_frames`]) and the measurement exist.
+pub fn uncertainty_pairs(
+    track: &PelletTrack,
+    spread: &SpreadTrack,
+    measured: &Txy,
+    settings: &ScoreSettings,
+) -> Result<Vec<(f64, f64)>, EvalError> {
+    let what = format!("uncertainty of {}", track.pellet.name());
+    if spread.pellet != track.pellet || spread.times_s.len() != spread.spread_cm.len() {
+        return Err(EvalError::Score(format!(
+            "{what}: {} times for {} values of pellet {}",
+            spread.times_s.len(),
+            spread.spread_cm.len(),
+            spread.pellet.name()
+        )));
+    }
+    check_times(&spread.times_s, &what)?;
+    if let Some(v) = spread
+        .spread_cm
+        .iter()
+        .flatten()
+        .find(|v| !(v.is_finite() && **v >= 0.0))
+    {
+        return Err(EvalError::Score(format!(
+            "{what}: {v} is not a finite distance >= 0"
+        )));
+    }
+    // The spread resampled exactly as the points are (a track whose x is the spread).
+    let as_track = PelletTrack {
+        pellet: spread.pellet,
+        times_s: spread.times_s.clone(),
+        points: spread
+            .spread_cm
+            .iter()
+            .map(|v| v.map(|v| [v, 0.0]))
+            .collect(),
+    };
+    let times: Vec<f64> = measured
+        .times_s
+        .iter()
+        .map(|t| t - settings.time_offset_s)
+        .collect();
+    let (points, spreads) = (
+        resample_track(track, &times),
+        resample_track(&as_track, &times),
+    );
+    let in_window = |t: f64| settings.window_s.is_none_or(|[a, b]| t >= a && t < b);
+    Ok(points
+        .iter()
+        .zip(&spreads)
+        .zip(measured.frames.iter().zip(&measured.times_s))
+        .filter(|(_, (_, &t))| in_window(t))
+        .filter_map(|((e, u), (f, _))| {
+            let (e, u, m) = ((*e)?, (*u)?, f[track.pellet.index()]?);
+            let err = ((e[0] - m[0]).powi(2) + (e[1] - m[1]).powi(2)).sqrt();
+            Some((10.0 * u[0], 10.0 * err))
+        })
+        .collect())
+}
+
+/// The [`UncertaintyScore`] of (uncertainty, error) pairs in mm; `None` without pairs.
+pub fn uncertainty_score(pairs: &[(f64, f64)]) -> Option<UncertaintyScore> {
+    if pairs.is_empty() {
+        return None;
+    }
+    let n = pairs.len() as f64;
+    let (u, e): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
+    Some(UncertaintyScore {
+        frames: pairs.len(),
+        mean_uncertainty_mm: u.iter().sum::<f64>() / n,
+        mean_error_mm: e.iter().sum::<f64>() / n,
+        covered: pairs
+            .iter()
+            .filter(|(u, e)| *e <= UNCERTAINTY_COVERAGE_FACTOR * u)
+            .count() as f64
+            / n,
+        r: pearson(&u, &e),
+    })
+}
+
+/// The [`PelletUncertainty`] of every pellet that has both an estimate and an uncertainty
+/// (in the order of `spreads`), over the frames [`uncertainty_pairs`] gives.
+pub fn score_uncertainty(
+    estimates: &[PelletTrack],
+    spreads: &[SpreadTrack],
+    measured: &Txy,
+    settings: &ScoreSettings,
+) -> Result<Vec<PelletUncertainty>, EvalError> {
+    let mut out = Vec::new();
+    for s in spreads {
+        if let Some(track) = estimates.iter().find(|t| t.pellet == s.pellet) {
+            let pairs = uncertainty_pairs(track, s, measured, settings)?;
+            out.extend(uncertainty_score(&pairs).map(|score| PelletUncertainty {
+                pellet: s.pellet,
+                score,
+            }));
+        }
+    }
+    Ok(out)
+}
+
+/// One [`UncertaintyScore`] over the frames of `pellets` of every task (each: the estimated
+/// tracks and their uncertainty, in the recorded frame, and the measured `.txy`); `None`
+/// when no frame has all three.
+pub fn pooled_uncertainty(
+    tasks: &[(&[PelletTrack], &[SpreadTrack], &Txy)],
+    pellets: &[Pellet],
+    settings: &ScoreSettings,
+) -> Result<Option<UncertaintyScore>, EvalError> {
+    let mut pairs = Vec::new();
+    for (estimates, spreads, measured) in tasks {
+        for s in spreads.iter().filter(|s| pellets.contains(&s.pellet)) {
+            if let Some(track) = estimates.iter().find(|t| t.pellet == s.pellet) {
+                pairs.extend(uncertainty_pairs(track, s, measured, settings)?);
+            }
+        }
+    }
+    Ok(uncertainty_score(&pairs))
+}
+
 /// Score estimated pellet tracks against a measured `.txy`. Pellets without an estimate are
 /// not scored. Errors on malformed estimates (unsorted times, length mismatch, a pellet given
 /// twice) and when no frame can be scored at all.

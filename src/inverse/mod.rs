@@ -32,6 +32,9 @@
 //!    them by the target controller, and the targets are corrected from the re-simulated
 //!    trajectory (analysis by synthesis). Every number of the output says whether it comes
 //!    from the static per-frame inversion or the dynamic re-simulation.
+//! 6. **Shape uncertainty** ([`uncertainty`]): each static frame also gets the spread of the
+//!    codebook shapes that explain its formants about as well as the best one, per point
+//!    (how far the formants leave the shape open); it does not change the estimate.
 //!
 //! # Units
 //! Hz and seconds for acoustics; activations dimensionless in [0, 1]; points in **mm** in the
@@ -45,6 +48,7 @@ pub mod linearise;
 pub mod output;
 pub mod qp;
 pub mod refine;
+pub mod uncertainty;
 
 use std::collections::BTreeMap;
 
@@ -182,6 +186,11 @@ pub struct InversionSettings {
     /// upper teeth too (a mechanical stop of the lower incisors at the occlusion limit,
     /// [`crate::model::ToothStop`]); the static frames are unaffected.
     pub dynamic_tooth_stop: bool,
+    /// Relative formant accuracy (fraction) that decides which codebook shapes count as
+    /// explaining a frame as well as the best one, for the frame's shape uncertainty
+    /// ([`uncertainty`]): every formant off by it is the cost tolerance. 0.02 (issue 7's
+    /// formant goal); it does not change the estimate.
+    pub uncertainty_formant_accuracy: f64,
 }
 
 /// Range and step of the estimated formant scale.
@@ -214,6 +223,7 @@ impl Default for InversionSettings {
             formant_scale: Some(1.0),
             keep_jaw_out_of_teeth: true,
             dynamic_tooth_stop: true,
+            uncertainty_formant_accuracy: 0.02,
         }
     }
 }
@@ -249,6 +259,11 @@ impl InversionSettings {
                     "{name} must be finite and >= 0"
                 )));
             }
+        }
+        if !(self.uncertainty_formant_accuracy.is_finite()
+            && (0.0..=1.0).contains(&self.uncertainty_formant_accuracy))
+        {
+            return bad("uncertainty formant accuracy must be in [0, 1]");
         }
         if !(self.trust_radius.is_finite() && self.trust_radius > 0.0 && self.trust_radius <= 1.0) {
             return bad("trust radius must be in (0, 1]");
@@ -477,6 +492,7 @@ pub fn invert(
     let read = candidates::read_track(&scaled, &cands, &path);
     let refined = refine::refine_path(problem, &read, &path, settings, progress)?;
     let mut inversion = output::assemble(problem, &scaled, &refined, settings);
+    uncertainty::attach(problem, &cands, &mut inversion, settings);
     if settings.dynamic_iterations > 0 && inversion.summary.refined_frames > 0 {
         dynamic::resimulate(
             problem,

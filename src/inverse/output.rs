@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use super::candidates::usable;
 use super::refine::RefinedFrame;
+use super::uncertainty::ShapeUncertainty;
 use super::{InversionSettings, Problem};
 use crate::analysis::Track;
 use crate::codebook::N_FORMANTS;
@@ -81,6 +82,10 @@ pub struct InversionFrame {
     pub jaw_through_teeth_mm: Option<f64>,
     /// Gauss-Newton steps accepted (static frames only).
     pub refinement_steps: Option<usize>,
+    /// How far the formants leave the shape open: the spread of the codebook shapes that
+    /// fit this frame's formants about as well as the best (static frames only;
+    /// [`super::uncertainty`]).
+    pub uncertainty: Option<ShapeUncertainty>,
     /// Dynamic re-simulation at this time (when run).
     pub dynamic: Option<DynamicFrame>,
     /// The phone of the labels (`invert --labels`) whose segment holds this frame's time.
@@ -139,6 +144,9 @@ pub struct InversionSummary {
     /// The largest tongue speed between any two consecutive static frames, fast or not
     /// (cm/s; 0 when there is no such pair).
     pub max_tongue_speed_cm_s: f64,
+    /// Mean over the static frames of their T1-T4 shape uncertainty
+    /// ([`InversionFrame::uncertainty`], mm); `None` without static frames.
+    pub mean_tongue_uncertainty_mm: Option<f64>,
     /// Why little or nothing was inverted (no voiced frames, none usable, usable frames that
     /// could not be refined); `None` when every usable frame was refined.
     pub note: Option<String>,
@@ -538,6 +546,7 @@ pub fn assemble(
             max_volume_error: None,
             jaw_through_teeth_mm: None,
             refinement_steps: None,
+            uncertainty: None,
             dynamic: None,
             phone: None,
         };
@@ -664,6 +673,7 @@ pub fn assemble(
                 .filter(|&&v| v > IMPLAUSIBLE_TONGUE_SPEED_CM_S)
                 .count(),
             max_tongue_speed_cm_s: speeds.iter().copied().fold(0.0, f64::max),
+            mean_tongue_uncertainty_mm: None,
             max_jaw_through_teeth_mm: frames
                 .iter()
                 .filter_map(|f| f.jaw_through_teeth_mm)
