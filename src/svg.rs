@@ -142,6 +142,19 @@ impl Svg {
         }
     }
 
+    /// An unfilled circle of `radius` in data units of x (for an equal-aspect panel, a circle
+    /// of that radius in the data).
+    pub fn ring(&mut self, panel: &Panel, x: f64, y: f64, radius: f64, stroke: &str) {
+        if x.is_finite() && y.is_finite() && radius.is_finite() && radius > 0.0 {
+            let (px, py) = panel.map(x, y);
+            let r = (panel.map(x + radius, y).0 - px).abs();
+            let _ = writeln!(
+                self.body,
+                r#"<circle cx="{px:.2}" cy="{py:.2}" r="{r:.2}" fill="none" stroke="{stroke}" stroke-width="0.8" stroke-dasharray="2,2"/>"#
+            );
+        }
+    }
+
     /// A filled rectangle in data coordinates (used for spectrogram cells).
     pub fn data_rect(&mut self, panel: &Panel, x0: f64, y0: f64, x1: f64, y1: f64, fill: &str) {
         let (ax, ay) = panel.map(x0, y1);

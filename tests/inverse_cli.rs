@@ -174,7 +174,14 @@ fn outputs_follow_the_documented_format() {
     assert!((dt - 0.006866).abs() < 1e-9);
     let mid = t.frames[t.len() / 2][vtinv::eval::Pellet::T3.index()].unwrap();
     assert!(mid[0] < -2.0 && mid[0] > -9.0, "T3 x {} cm", mid[0]);
-    assert!(std::fs::read_to_string(&svg).unwrap().starts_with("<svg"));
+    let picture = std::fs::read_to_string(&svg).unwrap();
+    assert!(picture.starts_with("<svg"));
+    // The shapes carry their T1-T4 uncertainty as dashed circles (up to four shapes).
+    let rings = picture.matches("stroke-dasharray").count();
+    assert!(
+        (4..=16).contains(&rings) && rings.is_multiple_of(4),
+        "{rings} rings"
+    );
     let info = vtinv::analysis::probe_wav(&wav).unwrap();
     assert!((info.duration_s() - 0.5).abs() < 0.02);
 }

@@ -666,7 +666,12 @@ pub(super) fn picture(forward: &ModelForward, inv: &Inversion, input: &Path) -> 
         }
     }
     let shapes = Panel::equal_aspect(730.0, 40.0, 440.0, 540.0, (-11.0, 2.0), (-11.0, 3.0));
-    svg.axes(&shapes, "x (cm, anterior)", "y (cm)", "static shapes");
+    svg.axes(
+        &shapes,
+        "x (cm, anterior)",
+        "y (cm)",
+        "static shapes (dashed: T1-T4 shape uncertainty)",
+    );
     let statics: Vec<usize> = (0..inv.static_positions.len())
         .filter(|&i| inv.static_positions[i].is_some())
         .collect();
@@ -684,6 +689,20 @@ pub(super) fn picture(forward: &ModelForward, inv: &Inversion, input: &Path) -> 
                 shape_colours[s],
                 s == 0,
             );
+            // How far the formants leave the tongue points open (Inversion, step 7).
+            if let (Some(u), Some(pts)) = (&inv.frames[i].uncertainty, &inv.frames[i].points_mm) {
+                for p in ["T1", "T2", "T3", "T4"] {
+                    if let (Some(r), Some(xy)) = (u.points_mm.get(p), pts.get(p)) {
+                        svg.ring(
+                            &shapes,
+                            xy[0] / 10.0,
+                            xy[1] / 10.0,
+                            r / 10.0,
+                            shape_colours[s],
+                        );
+                    }
+                }
+            }
             svg.legend(
                 1000.0,
                 60.0 + 16.0 * s as f64,
