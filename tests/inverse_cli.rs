@@ -722,6 +722,11 @@ fn labels_beside_the_recording_give_the_vowel_misfit() {
     ));
     assert!(close(col("T3_y_mm"), &expected["points_mm"]["T3"][1], 1e-3));
     assert!(close(col("LL_x_mm"), &expected["points_mm"]["LL"][0], 1e-3));
+    assert!(close(
+        col("T2_uncertainty_mm"),
+        &expected["uncertainty"]["points_mm"]["T2"],
+        1e-3
+    ));
     let in_segment = frames
         .iter()
         .filter(|f| f["source"] == "static")

@@ -235,8 +235,9 @@ pub fn segment_articulation(
 }
 
 /// Write [`segment_articulation`] as CSV: per segment its times, the measured frame's time,
-/// measured and model F1-F3 (Hz) and the points of [`OUTPUT_POINTS`] (mm, XRMB frame); empty
-/// fields where no static frame lies in the segment's central half.
+/// measured and model F1-F3 (Hz), the points of [`OUTPUT_POINTS`] (mm, XRMB frame) and then
+/// their shape uncertainty (mm, [`super::uncertainty`]); empty fields where no static frame
+/// lies in the segment's central half.
 pub fn write_segment_articulation_csv<W: std::io::Write + ?Sized>(
     w: &mut W,
     inv: &Inversion,
@@ -254,6 +255,9 @@ pub fn segment_articulation_header() -> String {
             .to_string();
     for p in OUTPUT_POINTS {
         header.push_str(&format!(",{p}_x_mm,{p}_y_mm"));
+    }
+    for p in OUTPUT_POINTS {
+        header.push_str(&format!(",{p}_uncertainty_mm"));
     }
     header
 }
@@ -298,6 +302,12 @@ pub fn write_segment_articulation_rows<W: std::io::Write + ?Sized>(
                 opt(xy.map(|v| v[0]), 3),
                 opt(xy.map(|v| v[1]), 3)
             )?;
+        }
+        for p in OUTPUT_POINTS {
+            let u = f
+                .and_then(|f| f.uncertainty.as_ref())
+                .and_then(|u| u.points_mm.get(p));
+            write!(w, ",{}", opt(u.copied(), 3))?;
         }
         writeln!(w)?;
     }

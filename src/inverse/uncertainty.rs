@@ -18,7 +18,9 @@
 //! (mm, the codebook's incisor frame).
 //!
 //! It is an ambiguity figure, not a posterior: it does not know the path's continuity or
-//! effort prior, nor what the codebook's sampling leaves out. Measured on the model's own
+//! effort prior, nor what the codebook's sampling leaves out. Where the model cannot reach
+//! the measured formants, the few shapes that come nearest are alike and the spread is small:
+//! it is then to be read with the frame's formant misfit. Measured on the model's own
 //! speech (README, "Uncertainty"), the tongue-point error of the static inversion is
 //! within twice the spread for most points, and frames with a larger spread have larger
 //! errors.
