@@ -1,6 +1,6 @@
 //! The inversion through the library instead of the CLI: analyse a recording, load the
 //! default codebook, invert (static frames only here), and read the estimated tongue dorsum
-//! (T3) and jaw (MNI) with the measured and reproduced formants.
+//! (T3, with its shape uncertainty) and jaw (MNI) with the measured and reproduced formants.
 //!
 //! ```text
 //! cargo run --release --example invert_library -- corpora/vowels/a_fant.wav
@@ -37,7 +37,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..InversionSettings::default()
     };
     let inversion = invert(&problem, &track, &settings, &|_, _, _| {})?;
-    println!("time_s  F1 F2 F3 measured -> model (Hz)   T3 (mm)   MNI (mm)");
+    println!("time_s  F1 F2 F3 measured -> model (Hz)   T3 (mm) +- uncertainty   MNI (mm)");
     for f in inversion
         .frames
         .iter()
@@ -49,12 +49,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let measured = f
             .formants_measured_hz
             .map(|v| v.map_or(f64::NAN, |x| x.round()));
+        // How far the formants leave T3 open (the spread of the codebook shapes that fit as
+        // well; `vtinv::inverse::uncertainty`).
+        let t3_uncertainty = f
+            .uncertainty
+            .as_ref()
+            .and_then(|u| u.points_mm.get("T3"))
+            .copied()
+            .unwrap_or(f64::NAN);
         println!(
-            "{:.3}  {:?} -> {:?}   {:?}   {:?}",
+            "{:.3}  {:?} -> {:?}   {:?} +- {:.1}   {:?}",
             f.time_s,
             &measured[..3],
             model[..3].iter().map(|v| v.round()).collect::<Vec<_>>(),
             points["T3"].map(|v| (v * 10.0).round() / 10.0),
+            t3_uncertainty,
             points["MNI"].map(|v| (v * 10.0).round() / 10.0),
         );
     }
