@@ -71,24 +71,10 @@ pub fn shape_uncertainty(
     cands: &FrameCandidates,
     settings: &InversionSettings,
 ) -> Option<ShapeUncertainty> {
-    let mut order: Vec<usize> = (0..cands.entries.len())
-        .filter(|&i| cands.costs[i].is_finite())
-        .collect();
-    if order.is_empty() {
+    let plausible = plausible_candidates(cands, settings);
+    if plausible.is_empty() {
         return None;
     }
-    // Cheapest first; equal costs in candidate order (the sort is stable).
-    order.sort_by(|&a, &b| cands.costs[a].total_cmp(&cands.costs[b]));
-    let best = cands.costs[order[0]];
-    let tolerance = cost_tolerance(
-        settings.uncertainty_formant_accuracy,
-        &settings.formant_weights,
-    );
-    let within = order
-        .iter()
-        .take_while(|&&i| cands.costs[i] <= best + tolerance)
-        .count();
-    let plausible = &order[..within.max(MIN_PLAUSIBLE_CANDIDATES).min(order.len())];
     let layout = problem.codebook.layout();
     let mut points_mm = BTreeMap::new();
     for name in OUTPUT_POINTS {
@@ -108,6 +94,31 @@ pub fn shape_uncertainty(
         candidates: plausible.len(),
         points_mm,
     })
+}
+
+/// Indices (into `cands`) of the plausible set, cheapest first: the candidates within the
+/// cost tolerance of the cheapest, at least [`MIN_PLAUSIBLE_CANDIDATES`] (fewer only when the
+/// frame has fewer finite-cost candidates; empty when it has none).
+pub fn plausible_candidates(cands: &FrameCandidates, settings: &InversionSettings) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..cands.entries.len())
+        .filter(|&i| cands.costs[i].is_finite())
+        .collect();
+    if order.is_empty() {
+        return order;
+    }
+    // Cheapest first; equal costs in candidate order (the sort is stable).
+    order.sort_by(|&a, &b| cands.costs[a].total_cmp(&cands.costs[b]));
+    let best = cands.costs[order[0]];
+    let tolerance = cost_tolerance(
+        settings.uncertainty_formant_accuracy,
+        &settings.formant_weights,
+    );
+    let within = order
+        .iter()
+        .take_while(|&&i| cands.costs[i] <= best + tolerance)
+        .count();
+    order.truncate(within.max(MIN_PLAUSIBLE_CANDIDATES));
+    order
 }
 
 /// Set each static frame's [`ShapeUncertainty`] (`cands` in frame order, as
