@@ -310,6 +310,8 @@ fn one_task_with_wav_then_the_same_inversion_as_estimate() {
     let pic = std::fs::read_to_string(&svg).unwrap();
     assert!(pic.starts_with("<svg") && pic.contains("T3 y") && pic.contains("<circle"));
     assert!(pic.matches("<polyline").count() >= 12);
+    // The estimate's shape uncertainty as a shaded band around each trajectory.
+    assert!(pic.contains("shape uncertainty") && pic.matches("<polygon").count() >= 8);
 
     // The same inversion through `invert --out`, scored with --estimate: identical figures.
     let est = w.join("est.json");

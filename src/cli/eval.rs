@@ -696,12 +696,17 @@ fn picture(ev: &Evaluation) -> String {
         20.0,
         14.0,
         &format!(
-            "{}: measured (dots) and estimated (lines) pellets{}",
+            "{}: measured (dots) and estimated (lines) pellets{}{}",
             ev.task,
             if ev.alignment.is_some() {
                 ", aligned on the palate"
             } else {
                 ""
+            },
+            if ev.aligned_spreads.is_empty() {
+                ""
+            } else {
+                "; shaded: the estimate +- its shape uncertainty"
             }
         ),
     );
@@ -722,10 +727,35 @@ fn picture(ev: &Evaluation) -> String {
                     .map(|(t, q)| (*t, q.map_or(f64::NAN, |q| 10.0 * q[dim])))
                     .collect()
             });
+            // The estimate +- its shape uncertainty (the 2-D RMS radius, mm), in runs of frames
+            // that have both.
+            let spread = ev.aligned_spreads.iter().find(|s| s.pellet == p);
+            let mut bands: Vec<Vec<(f64, f64, f64)>> = Vec::new();
+            if let (Some(e), Some(sp)) = (est, spread) {
+                let mut run = Vec::new();
+                for ((t, q), u) in e.times_s.iter().zip(&e.points).zip(&sp.spread_cm) {
+                    match (q, u) {
+                        (Some(q), Some(u)) if *t >= t0 && *t <= t1 => {
+                            run.push((*t, 10.0 * q[dim], 10.0 * u))
+                        }
+                        _ => {
+                            if run.len() > 1 {
+                                bands.push(std::mem::take(&mut run));
+                            }
+                            run.clear();
+                        }
+                    }
+                }
+                if run.len() > 1 {
+                    bands.push(run);
+                }
+            }
+            let band_ends = bands.iter().flatten().flat_map(|&(_, v, u)| [v - u, v + u]);
             let vals = meas
                 .iter()
                 .chain(&line)
                 .map(|v| v.1)
+                .chain(band_ends)
                 .filter(|v| v.is_finite());
             let (lo, hi) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
                 (a.min(v), b.max(v))
@@ -752,6 +782,14 @@ fn picture(ev: &Evaluation) -> String {
                 "mm",
                 &format!("{} {}", p.name(), if dim == 0 { "x" } else { "y" }),
             );
+            for band in &bands {
+                let outline: Vec<(f64, f64)> = band
+                    .iter()
+                    .map(|&(t, v, u)| (t, v + u))
+                    .chain(band.iter().rev().map(|&(t, v, u)| (t, v - u)))
+                    .collect();
+                svg.polygon(&panel, &outline, "none", "#f6d0cc");
+            }
             for &(t, v) in &meas {
                 svg.circle(&panel, t, v, 1.5, "#888");
             }
