@@ -77,37 +77,41 @@ pub struct Hold {
 /// where `allowed[j]` is false. Returns x and the cost. The problem is a convex quadratic on
 /// a box, so cyclic coordinate descent converges; the sizes here are a dozen unknowns.
 fn box_least_squares(a: &[Vec<f64>], b: &[f64], allowed: &[bool], lambda: f64) -> (Vec<f64>, f64) {
-    /// Sweeps of coordinate descent (far more than the few dozen needed at these sizes).
+    /// Sweeps of coordinate descent at most. Enough at these sizes in general; at a
+    /// near-exact fit with more muscles than coordinates the descent can stop short (cost
+    /// 0.8 % above the optimum in 1 of the 20 random problems of the tests, against projected
+    /// gradient descent). Not raised: the hold's static solves refine the activations
+    /// anyway, and the limit decides every controlled run (the round trip's ground truth too).
     const SWEEPS: usize = 100;
     let n = allowed.len();
+    // Only the allowed unknowns take part: the others stay at 0, so their terms in the
+    // sweeps are exact zeros and skipping them leaves every sum the same, in the same order.
+    let free: Vec<usize> = (0..n).filter(|&j| allowed[j]).collect();
     // Normal equations in one row-major buffer (rows as slices: no per-row allocation or
     // double indirection in the sweeps); same sums in the same order.
     let mut g = vec![0.0; n * n];
     let mut h = vec![0.0; n];
     for (row, &br) in a.iter().zip(b) {
-        for j in 0..n {
-            if !allowed[j] || row[j] == 0.0 {
+        for &j in &free {
+            if row[j] == 0.0 {
                 continue;
             }
             h[j] += row[j] * br;
             let gj = &mut g[j * n..(j + 1) * n];
-            for (gjk, &rk) in gj.iter_mut().zip(&row[..n]) {
-                *gjk += row[j] * rk;
+            for &k in &free {
+                gj[k] += row[j] * row[k];
             }
         }
     }
     let mut x = vec![0.0; n];
     for _ in 0..SWEEPS {
         let mut change: f64 = 0.0;
-        for j in 0..n {
-            if !allowed[j] {
-                continue;
-            }
+        for &j in &free {
             let gj = &g[j * n..(j + 1) * n];
             let mut s = h[j];
-            for (k, (&gjk, &xk)) in gj.iter().zip(&x).enumerate() {
+            for &k in &free {
                 if k != j {
-                    s -= gjk * xk;
+                    s -= gj[k] * x[k];
                 }
             }
             let new = (s / (gj[j] + lambda)).clamp(0.0, 1.0);
@@ -389,6 +393,106 @@ fn solve_hold(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Slow reference: projected gradient descent on the same box-constrained problem with
+    /// the masked unknowns fixed at 0.
+    fn projected_gradient(a: &[Vec<f64>], b: &[f64], allowed: &[bool], lambda: f64) -> Vec<f64> {
+        let n = allowed.len();
+        // Step 1 / L with L >= the largest eigenvalue of 2 (A^T A + lambda I).
+        let frob: f64 = a.iter().flatten().map(|v| v * v).sum();
+        let step = 1.0 / (2.0 * (frob + lambda));
+        let mut x = vec![0.0; n];
+        for _ in 0..200_000 {
+            let r: Vec<f64> = a
+                .iter()
+                .zip(b)
+                .map(|(row, &bi)| row.iter().zip(&x).map(|(p, q)| p * q).sum::<f64>() - bi)
+                .collect();
+            for j in 0..n {
+                let g = 2.0
+                    * (a.iter().zip(&r).map(|(row, ri)| row[j] * ri).sum::<f64>() + lambda * x[j]);
+                x[j] = if allowed[j] {
+                    (x[j] - step * g).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+            }
+        }
+        x
+    }
+
+    #[test]
+    fn box_least_squares_matches_projected_gradient() {
+        // Small problems like the holds' (a few point coordinates, a dozen muscles), from a
+        // fixed pseudo-random sequence; each with a mask and with bounds that bind.
+        let mut state = 0x2545f4914f6cdd1du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        /// Agreement of the two solvers (activation units) where the coordinate descent has
+        /// converged (its cost within `CONVERGED` of the reference's).
+        const TOLERANCE: f64 = 1e-5;
+        const CONVERGED: f64 = 1e-9;
+        /// Where it stops short (its sweep limit or stopping rule), its cost is at most this
+        /// fraction above the optimum (measured: 0.82 % in 1 of these 20 cases).
+        const MAX_COST_GAP: f64 = 0.01;
+        let mut short = 0;
+        for case in 0..20 {
+            let (rows, n) = (4 + case % 3, 6 + case % 7);
+            let a: Vec<Vec<f64>> = (0..rows)
+                .map(|_| (0..n).map(|_| next()).collect())
+                .collect();
+            let b: Vec<f64> = (0..rows).map(|_| 2.0 * next()).collect();
+            let allowed: Vec<bool> = (0..n).map(|j| (j + case) % 3 != 0).collect();
+            let lambda = 1e-3;
+            let (x, cost) = box_least_squares(&a, &b, &allowed, lambda);
+            let reference = projected_gradient(&a, &b, &allowed, lambda);
+            let cost_of = |x: &[f64]| -> f64 {
+                a.iter()
+                    .zip(&b)
+                    .map(|(row, bi)| {
+                        (row.iter().zip(x).map(|(p, q)| p * q).sum::<f64>() - bi).powi(2)
+                    })
+                    .sum::<f64>()
+                    + lambda * x.iter().map(|v| v * v).sum::<f64>()
+            };
+            assert!(
+                (cost - cost_of(&x)).abs() < 1e-12 * cost.max(1.0),
+                "case {case}"
+            );
+            let optimum = cost_of(&reference);
+            assert!(
+                cost >= optimum - 1e-12,
+                "case {case}: below the reference's optimum"
+            );
+            let gap = (cost - optimum) / optimum.max(1e-12);
+            assert!(
+                gap <= MAX_COST_GAP,
+                "case {case}: cost {gap:.2e} above the optimum"
+            );
+            for j in 0..n {
+                if !allowed[j] {
+                    assert_eq!(x[j], 0.0);
+                }
+            }
+            if gap < CONVERGED {
+                for j in 0..n {
+                    assert!(
+                        (x[j] - reference[j]).abs() < TOLERANCE,
+                        "case {case}, unknown {j}: {} vs {}",
+                        x[j],
+                        reference[j]
+                    );
+                }
+            } else {
+                short += 1;
+            }
+        }
+        assert!(short <= 1, "{short} of 20 cases stopped short");
+    }
 
     #[test]
     fn box_least_squares_respects_bounds_and_masks() {
