@@ -21,9 +21,11 @@
 //! effort prior, nor what the codebook's sampling leaves out. Where the model cannot reach
 //! the measured formants, the few shapes that come nearest are alike and the spread is small:
 //! it is then to be read with the frame's formant misfit. Measured on the model's own
-//! speech (README, "Uncertainty"), the tongue-point error of the static inversion is
-//! within twice the spread for most points, and frames with a larger spread have larger
-//! errors.
+//! speech (README, Inversion → Results, "Shape uncertainty"): the static inversion's
+//! tongue-point error is within twice the spread for 95-96 % of the points of the round trip
+//! and 77 % over the ten synthetic evaluation tasks, and correlates with it over frames (r
+//! 0.72-0.73 within the round-trip sequences, 0.35 pooled over the evaluation tasks, whose
+//! errors are partly a bias of the jaw that the formants' ambiguity does not show).
 
 use std::collections::BTreeMap;
 
