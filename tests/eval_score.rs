@@ -443,7 +443,21 @@ fn uncertainty_coverage_counts_errors_within_twice_the_uncertainty() {
     }
     let mut short = spread.clone();
     short.spread_cm.pop();
-    assert!(uncertainty_pairs(t1, &short, &measured, &settings).is_err());
+    let e = uncertainty_pairs(t1, &short, &measured, &settings)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("times for"), "{e}");
+    let other = SpreadTrack {
+        pellet: Pellet::T2,
+        ..spread.clone()
+    };
+    let e = uncertainty_pairs(t1, &other, &measured, &settings)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("uncertainty of T1") && e.contains("T2 instead"),
+        "{e}"
+    );
 }
 
 /// `invert --out` results carry the uncertainty per frame; it is read in cm, and a value that

@@ -404,12 +404,17 @@ pub fn uncertainty_pairs(
     settings: &ScoreSettings,
 ) -> Result<Vec<(f64, f64)>, EvalError> {
     let what = format!("uncertainty of {}", track.pellet.name());
-    if spread.pellet != track.pellet || spread.times_s.len() != spread.spread_cm.len() {
+    if spread.pellet != track.pellet {
         return Err(EvalError::Score(format!(
-            "{what}: {} times for {} values of pellet {}",
-            spread.times_s.len(),
-            spread.spread_cm.len(),
+            "{what}: given the uncertainty of {} instead",
             spread.pellet.name()
+        )));
+    }
+    if spread.times_s.len() != spread.spread_cm.len() {
+        return Err(EvalError::Score(format!(
+            "{what}: {} times for {} values",
+            spread.times_s.len(),
+            spread.spread_cm.len()
         )));
     }
     check_times(&spread.times_s, &what)?;
