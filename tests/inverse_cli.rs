@@ -1125,6 +1125,10 @@ fn a_folder_is_inverted_file_by_file() {
     let u: f64 = col(&rows[1], "tongue_uncertainty_mm").parse().unwrap();
     assert!((u - a["summary"]["mean_tongue_uncertainty_mm"].as_f64().unwrap()).abs() < 0.006);
     assert_eq!(col(&rows[2], "tongue_uncertainty_mm"), "");
+    assert_eq!(col(&rows[1], "formant_scale"), "1.000");
+    let estimate: f64 = col(&rows[1], "formant_scale_estimate").parse().unwrap();
+    assert!((estimate - a["summary"]["formant_scale_estimate"].as_f64().unwrap()).abs() < 6e-4);
+    assert_eq!(col(&rows[2], "formant_scale_estimate"), "");
     assert!(rows.iter().all(|r| r.len() == header.len()), "{summary}");
     assert_eq!(col(&rows[4], "voiced_frames"), "0");
     assert!(

@@ -68,6 +68,10 @@ const MIN_SPREAD_ERROR_CORRELATION: f64 = 0.5;
 /// Static T1-T4 bound (mm) of each of [`ROUND_TRIP_SEQUENCES`], in its order.
 const STATIC_BOUNDS_MM: [f64; 2] = [AIA_STATIC_POINT_ERROR_MM, EO_STATIC_POINT_ERROR_MM];
 
+/// How far the speaker formant scale estimate of the model's own speech may be from 1
+/// (measured in session 22: a-i-a 1.015, e-o 0.990).
+const MAX_OWN_SCALE_ERROR: f64 = 0.05;
+
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
@@ -91,6 +95,13 @@ fn inversion_of_model_generated_speech() {
         let samples: Vec<f64> = gt.samples.iter().map(|&v| v as f64).collect();
         let track = analyse_samples(&samples, 16000, &AnalysisSettings::default()).unwrap();
         let inv = invert(&problem, &track, &settings, &|_, _, _| {}).unwrap();
+        // The model's own speaker: its formant scale is 1, and no note of a mismatch.
+        let scale = inv.summary.formant_scale_estimate.unwrap();
+        println!("{label}: speaker formant scale estimate {scale:.3}");
+        assert!(
+            (scale - 1.0).abs() <= MAX_OWN_SCALE_ERROR && inv.summary.speaker_mismatch().is_none(),
+            "{label}: the model's own speech estimated at formant scale {scale:.3}"
+        );
         let (mut e_static, mut e_dyn, mut n) = (0.0, 0.0, 0usize);
         let mut tracker = [0.0; 4];
         let mut vs_true = [0.0; 4];

@@ -70,7 +70,9 @@ pub struct InvertArgs {
     #[arg(long, default_value_t = InversionSettings::default().dynamic_iterations)]
     pub dynamic_iterations: usize,
     /// Speaker normalisation: measured formants are divided by this factor before matching
-    /// (a uniform vocal-tract length factor), or `auto` to estimate it in 0.85-1.20.
+    /// (a uniform vocal-tract length factor), or `auto` to estimate it in 0.85-1.40 (the
+    /// estimate is made and reported either way, with a note when it is far from the scale
+    /// used).
     #[arg(long, default_value = "1", allow_negative_numbers = true)]
     pub formant_scale: String,
     /// Maximum formant of the analysis (Hz; 5000 for a typical man, about 5500 for a woman),
@@ -398,6 +400,28 @@ pub(super) fn summary(inv: &Inversion, input: &Path, duration_s: f64) -> String 
     }
     if s.formant_scale != 1.0 {
         outln!(text, "  speaker formant scale: {:.3}", s.formant_scale);
+    }
+    if let (Some(ratio), Some(estimate)) = (s.speaker_mismatch(), s.formant_scale_estimate) {
+        // A shorter tract's formants also need a higher analysis ceiling.
+        let (pct, which, ceiling) = if ratio > 1.0 {
+            let low = inv.analysis_max_formant_hz.is_none_or(|hz| hz <= 5000.0);
+            let hint = if low {
+                " (and --max-formant auto a higher analysis ceiling)"
+            } else {
+                ""
+            };
+            (100.0 * (1.0 - 1.0 / ratio), "shorter", hint)
+        } else {
+            (100.0 * (1.0 / ratio - 1.0), "longer", "")
+        };
+        outln!(
+            text,
+            "  note: these formants look like those of a vocal tract about {pct:.0} % {which} \
+             than the one assumed (speaker formant scale {estimate:.3} estimated, {:.3} used; \
+             the model is one adult male speaker): the shapes are likely wrong; \
+             --formant-scale auto normalises the formants to the estimate{ceiling}",
+            s.formant_scale
+        );
     }
     outln!(
         text,

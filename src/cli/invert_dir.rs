@@ -28,7 +28,7 @@ use super::invert::{Completion, InvertArgs, RunSettings};
 pub const SUMMARY_CSV_HEADER: &str = "file,status,duration_s,frames,voiced_frames,\
 inverted_frames,f1_error_pct,f2_error_pct,f3_error_pct,f4_error_pct,vowel_frames,\
 vowel_f1_error_pct,vowel_f2_error_pct,vowel_f3_error_pct,vowel_f4_error_pct,\
-tongue_uncertainty_mm,labels,message";
+tongue_uncertainty_mm,formant_scale,formant_scale_estimate,labels,message";
 
 /// The `.wav` entries of `dir` (extension in any case), sorted by name: regular files, and
 /// the others (a dangling link, a FIFO, a folder called `x.wav`), which are listed as skipped.
@@ -106,6 +106,11 @@ fn summary_row(file: &str, inv: &Inversion, duration_s: f64, labels: Option<&Pat
         None => row += ",,,,,",
     }
     row += &format!(",{}", fmt_opt(s.mean_tongue_uncertainty_mm, 2));
+    row += &format!(
+        ",{:.3},{}",
+        s.formant_scale,
+        fmt_opt(s.formant_scale_estimate, 3)
+    );
     let labels = labels.map_or(String::new(), |p| p.display().to_string());
     let note = s.note.clone().unwrap_or_default();
     row += &format!(",{},{}", csv_phone(&labels), csv_phone(&note));
@@ -116,7 +121,7 @@ fn skipped_row(file: &str, reason: &str) -> String {
     format!(
         "{},skipped{},{}",
         csv_phone(file),
-        ",".repeat(15),
+        ",".repeat(17),
         csv_phone(reason)
     )
 }

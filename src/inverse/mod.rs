@@ -172,9 +172,14 @@ pub struct InversionSettings {
     /// Speaker normalisation: the measured formants are divided by this factor before they
     /// are matched (a uniform vocal-tract length factor: the speaker's tract is the model's
     /// divided by it). `None`: estimated per recording in [[`SCALE_RANGE`]] (see
-    /// [`estimate_formant_scale`]); `Some(1.0)` (default): no normalisation. On
-    /// arctic_a0007 the estimate (1.10) lowered the F3 misfit but raised F2's, so it is not
-    /// the default.
+    /// [`estimate_formant_scale`]); `Some(1.0)` (default): no normalisation. The estimate is
+    /// made either way and reported ([`InversionSummary::formant_scale_estimate`], with a
+    /// note from the CLI when it is far from the scale used). Not the default: on the
+    /// model's own speech (the round trip, true scale 1) the estimate's 1-1.5 % error costs
+    /// the static shapes (a-i-a 2.22 -> 2.43 mm, e-o 1.19 -> 1.44 mm, measured again in
+    /// session 22), although on arctic_a0007 (estimate 1.045) the vowel frames' static
+    /// F1-F3 misfit is 3.0 / 7.0 / 9.3 % without and 2.9 / 5.4 / 7.8 % with it (README,
+    /// Results).
     pub formant_scale: Option<f64>,
     /// The refinement keeps the lower incisor tip below the occlusion limit of the upper
     /// teeth (a linear inequality in each QP, and no step that takes the jaw further
@@ -193,8 +198,10 @@ pub struct InversionSettings {
     pub uncertainty_formant_accuracy: f64,
 }
 
-/// Range and step of the estimated formant scale.
-pub const SCALE_RANGE: (f64, f64, f64) = (0.85, 1.20, 0.005);
+/// Range and step of the estimated formant scale: from a tract 15 % longer than the model's
+/// to one 29 % shorter (adult female voices against the male model are about 1.2; session
+/// 22 widened the upper end from 1.20).
+pub const SCALE_RANGE: (f64, f64, f64) = (0.85, 1.40, 0.005);
 /// Per-frame cap of the scale-fit cost (a 10 % misfit): frames the tracker got wrong do not
 /// decide the factor.
 pub const SCALE_COST_CAP: f64 = 0.01;
@@ -482,10 +489,8 @@ pub fn invert(
             settings.keep_jaw_out_of_teeth, problem.excludes_jaw_through_teeth
         )));
     }
-    let scale = match settings.formant_scale {
-        Some(f) => f,
-        None => estimate_formant_scale(problem, track, settings),
-    };
+    let estimate = estimate_formant_scale(problem, track, settings);
+    let scale = settings.formant_scale.unwrap_or(estimate.unwrap_or(1.0));
     let scaled = scaled_track(track, scale);
     let cands = candidates::frame_candidates(problem, &scaled, settings);
     let path = candidates::best_path(problem, &scaled, &cands, settings);
@@ -504,6 +509,7 @@ pub fn invert(
         )?;
     }
     output::unscale(&mut inversion, track, scale);
+    inversion.summary.formant_scale_estimate = estimate;
     Ok(inversion)
 }
 
@@ -546,13 +552,15 @@ fn scaled_track(track: &Track, scale: f64) -> Track {
 
 /// The speaker's formant scale: the factor of [`SCALE_RANGE`] whose scaled formants the
 /// codebook explains best, i.e. the smallest sum over usable frames of the nearest
-/// candidate's formant cost (capped at [`SCALE_COST_CAP`] per frame). Deterministic; 1.0
-/// when no frame is usable.
+/// candidate's formant cost (capped at [`SCALE_COST_CAP`] per frame). Deterministic; `None`
+/// when no frame is usable. Measured on arctic_a0007 played at other sample rates (every
+/// frequency times a known factor, `tests/inverse_speaker_scale.rs`): the estimate follows
+/// factors of 0.9-1.3 to within 3 % (arctic_a0007 itself: 1.045).
 pub fn estimate_formant_scale(
     problem: &Problem<'_>,
     track: &Track,
     settings: &InversionSettings,
-) -> f64 {
+) -> Option<f64> {
     use rayon::prelude::*;
     let frames: Vec<&crate::analysis::Frame> = track
         .frames
@@ -560,7 +568,7 @@ pub fn estimate_formant_scale(
         .filter(|f| candidates::usable(f))
         .collect();
     if frames.is_empty() {
-        return 1.0;
+        return None;
     }
     let (lo, hi, step) = SCALE_RANGE;
     let n = ((hi - lo) / step).round() as usize + 1;
@@ -592,5 +600,5 @@ pub fn estimate_formant_scale(
         })
         .collect();
     let best = (0..n).fold(0, |b, i| if costs[i] < costs[b] { i } else { b });
-    lo + step * best as f64
+    Some(lo + step * best as f64)
 }

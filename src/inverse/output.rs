@@ -130,6 +130,12 @@ pub struct InversionSummary {
     /// speaker's tract is the model's shortened by this factor; shapes and points are the
     /// model anatomy's).
     pub formant_scale: f64,
+    /// The speaker formant scale this recording's formants suggest
+    /// ([`super::estimate_formant_scale`]), estimated on every inversion whether or not it
+    /// was used: the model is one male speaker, and a recording whose estimate is far from
+    /// the scale used ([`InversionSummary::speaker_mismatch`]) was most likely inverted with
+    /// the wrong tract length. `None` when no frame was usable.
+    pub formant_scale_estimate: Option<f64>,
     /// Static frames whose jaw is through the upper teeth ([`InversionFrame::jaw_through_teeth_mm`]
     /// above [`JAW_THROUGH_TEETH_REPORT_MM`]), and the largest closure of any (mm).
     pub jaw_through_teeth_frames: usize,
@@ -677,6 +683,7 @@ pub fn assemble(
             dynamic_jaw_through_teeth_frames: None,
             elapsed_s: 0.0,
             formant_scale: 1.0,
+            formant_scale_estimate: None,
             jaw_through_teeth_frames: through.len(),
             fast_tongue_transitions: speeds
                 .iter()
@@ -697,6 +704,24 @@ pub fn assemble(
             .iter()
             .map(|r| r.as_ref().map(|r| r.positions.clone()))
             .collect(),
+    }
+}
+
+/// Ratio of the estimated to the used speaker formant scale beyond which
+/// [`InversionSummary::speaker_mismatch`] reports it: 12 %, four times the estimator's error
+/// on recordings of a known factor (within 3 % for 0.9-1.3, `tests/inverse_speaker_scale.rs`)
+/// and well beyond the estimate of the shipped male recording (1.045) and of the model's own
+/// speech; an adult female voice is typically 15-20 % above a male one.
+pub const SPEAKER_MISMATCH_RATIO: f64 = 1.12;
+
+impl InversionSummary {
+    /// The estimated speaker formant scale over the one used, when it lies outside
+    /// [1 / [`SPEAKER_MISMATCH_RATIO`], [`SPEAKER_MISMATCH_RATIO`]] (above 1: the recording's
+    /// tract looks shorter than the one assumed, as a female or child voice against the
+    /// male model).
+    pub fn speaker_mismatch(&self) -> Option<f64> {
+        let ratio = self.formant_scale_estimate? / self.formant_scale;
+        (!(1.0 / SPEAKER_MISMATCH_RATIO..=SPEAKER_MISMATCH_RATIO).contains(&ratio)).then_some(ratio)
     }
 }
 
