@@ -44,9 +44,66 @@ pub fn compact_number(v: f64) -> String {
     }
 }
 
+/// [`compact_number`] for a value shown with `digits` decimals when of everyday size.
+pub fn compact_fixed(v: f64, digits: usize) -> String {
+    if v.is_finite() && v.abs() >= 1e7 {
+        format!("{v:e}")
+    } else {
+        format!("{v:.digits$}")
+    }
+}
+
+/// Longest piece of a user's input an error message quotes (characters).
+pub const MAX_QUOTED_CHARS: usize = 80;
+
+/// A piece of a user's input for an error message: as given when short, else its first
+/// [`MAX_QUOTED_CHARS`] characters and how many more there were (a 1 MB name is not echoed).
+pub fn quoted_input(text: &str) -> String {
+    let n = text.chars().count();
+    if n <= MAX_QUOTED_CHARS {
+        text.to_string()
+    } else {
+        let head: String = text.chars().take(MAX_QUOTED_CHARS).collect();
+        format!("{head}... ({} more characters)", n - MAX_QUOTED_CHARS)
+    }
+}
+
+/// A parser's error message with each of its lines clipped by [`quoted_input`] (parsers such
+/// as the TOML reader quote the offending line whole, however long).
+pub fn clipped_lines(message: &str) -> String {
+    message
+        .lines()
+        .map(quoted_input_line)
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn quoted_input_line(line: &str) -> String {
+    // Twice the quote limit: a parser's own lines (position markers, explanations) stay whole.
+    if line.chars().count() <= 2 * MAX_QUOTED_CHARS {
+        line.to_string()
+    } else {
+        quoted_input(line)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::compact_number;
+
+    #[test]
+    fn long_inputs_are_clipped_in_messages() {
+        assert_eq!(super::quoted_input("abc"), "abc");
+        let long = "x".repeat(1000);
+        let q = super::quoted_input(&long);
+        assert!(
+            q.starts_with(&"x".repeat(80)) && q.ends_with("(920 more characters)"),
+            "{q}"
+        );
+        let m = super::clipped_lines(&format!("line 1\n{long}\n   ^"));
+        assert_eq!(m.lines().count(), 3);
+        assert!(m.len() < 200, "{m}");
+    }
 
     #[test]
     fn huge_and_tiny_numbers_are_short() {

@@ -152,6 +152,16 @@ pub fn stdout_holds_output() -> bool {
     STDOUT_HOLDS_OUTPUT.load(std::sync::atomic::Ordering::Relaxed)
 }
 
+/// The standard stream an output path means (`-`, `/dev/stdout`, `/dev/fd/1`,
+/// `/proc/self/fd/1`: "standard output"; the same for standard error), if it is one: two
+/// outputs to one stream would be interleaved.
+pub fn standard_stream(path: &Path) -> Option<&'static str> {
+    StdStream::of(path).map(|s| match s {
+        StdStream::Out => "standard output",
+        StdStream::Err => "standard error",
+    })
+}
+
 /// An output path that means one of the process's standard streams.
 #[derive(Debug, Clone, Copy)]
 enum StdStream {

@@ -301,6 +301,8 @@ impl AreaFunction {
     /// non-comment line may be a header (it is skipped if it contains a letter and none of its
     /// fields is a number). Errors name the 1-based line number.
     pub fn from_csv_str(text: &str) -> Result<AreaFunction, AcousticsError> {
+        // A spreadsheet's UTF-8 byte-order mark is not part of the first row.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut sections = Vec::new();
         let mut seen_first = false;
         for (index, raw) in text.lines().enumerate() {
@@ -390,6 +392,7 @@ impl AreaFunction {
     /// a header line starting with `vowel`, then rows `label,section_length_cm,areas` with the
     /// areas space separated, glottis first.
     pub fn parse_vowel_table(text: &str) -> Result<Vec<(String, AreaFunction)>, AcousticsError> {
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut out = Vec::new();
         for (index, raw) in text.lines().enumerate() {
             let line = raw.trim();

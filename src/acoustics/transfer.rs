@@ -255,7 +255,7 @@ impl FormantSettings {
         if !(self.max_freq_hz.is_finite() && self.max_freq_hz > 0.0 && self.max_freq_hz <= 1.0e6) {
             return Err(AcousticsError::InvalidSettings(format!(
                 "max frequency must be in (0, 1e6] Hz, got {}",
-                self.max_freq_hz
+                crate::error::compact_number(self.max_freq_hz)
             )));
         }
         if self.grid_points < 8 || self.grid_points > 1_000_000 {
@@ -270,7 +270,7 @@ impl FormantSettings {
         {
             return Err(AcousticsError::InvalidSettings(format!(
                 "min frequency must be in [0, max frequency), got {}",
-                self.min_freq_hz
+                crate::error::compact_number(self.min_freq_hz)
             )));
         }
         if self.max_formants == 0 || self.max_formants > MAX_FORMANTS {

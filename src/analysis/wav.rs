@@ -182,6 +182,10 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
         let body = pos + 8;
         match &id {
             b"fmt " => {
+                // A second fmt chunk would silently decide the format; the file is corrupt.
+                if fmt.is_some() {
+                    return Err(not_wav(path, "two fmt chunks"));
+                }
                 if size < 16 {
                     return Err(not_wav(
                         path,
@@ -218,6 +222,18 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
                         return Err(not_wav(
                             path,
                             "WAVE_FORMAT_EXTENSIBLE fmt chunk shorter than 40 bytes",
+                        ));
+                    }
+                    // The valid bits per sample must fit the container (0 or 20 in a
+                    // 16-bit container is a corrupt header, not a format to guess).
+                    let valid_bits = le16(&buf[18..20]);
+                    if valid_bits == 0 || valid_bits > bits {
+                        return Err(not_wav(
+                            path,
+                            format!(
+                                "WAVE_FORMAT_EXTENSIBLE declares {valid_bits} valid bits in \
+                                 {bits}-bit samples"
+                            ),
                         ));
                     }
                     tag = le16(&buf[24..26]);

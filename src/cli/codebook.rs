@@ -134,6 +134,17 @@ fn build(
         &[("--speaker", speaker.as_deref())],
         &[("--out", Some(&out))],
     )?;
+    // The build journals beside its output (OUT.partial, for --resume), so the output must be
+    // a file in a folder, not a device or a stream (/dev/null, /dev/stdout, -).
+    if std::fs::metadata(&out).is_ok_and(|m| !m.is_file())
+        || vtinv::io::standard_stream(&out).is_some()
+    {
+        return Err(vtinv::Error::InvalidArgument(format!(
+            "--out {}: a codebook build writes a file (and its resume journal beside it), \
+             not a device or stream",
+            out.display()
+        )));
+    }
     let speaker = super::load_speaker(speaker.as_ref())?;
     let fwd = ModelForward::new(&speaker)?;
     let spec = default_sampling(&fwd.layout(), &speaker)?;
@@ -178,6 +189,7 @@ fn load_targets(explicit: Option<&Path>) -> Result<Option<Vec<Target>>, vtinv::E
     };
     let mut out = Vec::new();
     let mut header_seen = false;
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
     for (ln, line) in text.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
@@ -202,8 +214,16 @@ fn load_targets(explicit: Option<&Path>) -> Result<Option<Vec<Target>>, vtinv::E
         }
         let f1: f64 = cols[2].parse().map_err(|_| bad())?;
         let f2: f64 = cols[3].parse().map_err(|_| bad())?;
-        if !(f1 > 0.0 && f2 > 0.0 && f1.is_finite() && f2.is_finite()) {
-            return Err(bad());
+        // A vowel formant lies well inside 50-10000 Hz (F1 of a closed /i/ ~ 200 Hz, F2 of a
+        // child's /i/ ~ 4000 Hz).
+        if ![f1, f2].iter().all(|f| (50.0..=10_000.0).contains(f)) {
+            return Err(vtinv::Error::InvalidArgument(format!(
+                "{}:{}: F1 {} Hz and F2 {} Hz must each be in [50, 10000] Hz",
+                path.display(),
+                ln + 1,
+                vtinv::error::compact_number(f1),
+                vtinv::error::compact_number(f2)
+            )));
         }
         out.push((format!("{}/{}", cols[0], cols[1]), f1, f2));
     }

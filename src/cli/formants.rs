@@ -89,7 +89,11 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
     super::check_files(
         &inputs,
         &[
-            ("--out", args.out.as_deref()),
+            // Without --out the CSV goes to standard output.
+            match &args.out {
+                Some(out) => ("--out", Some(out.as_path())),
+                None => ("the CSV (no --out)", Some(Path::new("-"))),
+            },
             ("--svg", args.svg.as_deref()),
             ("--segments", args.segments.as_deref()),
         ],

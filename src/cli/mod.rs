@@ -58,7 +58,18 @@ pub fn check_files(
     for (i, &(option, path)) in outputs.iter().enumerate() {
         vtinv::io::check_output_path(path)?;
         let id = file_identity(path);
+        let stream = vtinv::io::standard_stream(path);
         for (j, &(other, other_path)) in outputs[..i].iter().enumerate() {
+            let same_stream = stream.is_some() && vtinv::io::standard_stream(other_path) == stream;
+            if same_stream {
+                return Err(vtinv::Error::InvalidArgument(format!(
+                    "{other} {} and {option} {} both write to {}: their contents would be \
+                     mixed",
+                    other_path.display(),
+                    path.display(),
+                    stream.unwrap_or_default()
+                )));
+            }
             if other_path == path || (id.is_some() && output_ids[j] == id) {
                 return Err(vtinv::Error::InvalidArgument(format!(
                     "{} is given for two outputs ({other} {} and {option} {}): one would \
@@ -458,9 +469,10 @@ fn read_checked_labels(
     let end = labels.declared_end_s().max(labels.end_s());
     if end > duration_s + LABELS_PAST_END_S {
         return Err(vtinv::Error::InvalidArgument(format!(
-            "the labels {} end at {end:.3} s, more than {LABELS_PAST_END_S} s after the \
+            "the labels {} end at {} s, more than {LABELS_PAST_END_S} s after the \
              recording ({duration_s:.3} s): they are not this recording's, or not in seconds",
-            path.display()
+            path.display(),
+            vtinv::error::compact_fixed(end, 3)
         )));
     }
     Ok(labels)

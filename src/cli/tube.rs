@@ -36,9 +36,10 @@ const LOSSLESS_MIN_FREQ_HZ: f64 = 10.0;
 const SPECTRUM_STEP_HZ: f64 = 5.0;
 
 pub fn run(args: TubeArgs) -> Result<(), vtinv::Error> {
-    if !(args.max_freq.is_finite() && args.max_freq > 0.0 && args.max_freq <= 100_000.0) {
+    // Below 100 Hz no tract has a formant (a 2 m tube's first one is about 45 Hz).
+    if !(args.max_freq.is_finite() && (100.0..=100_000.0).contains(&args.max_freq)) {
         return Err(vtinv::Error::InvalidArgument(format!(
-            "--max-freq must be in (0, 100000] Hz, got {}",
+            "--max-freq must be in [100, 100000] Hz, got {}",
             vtinv::error::compact_number(args.max_freq)
         )));
     }
@@ -117,7 +118,11 @@ pub fn run(args: TubeArgs) -> Result<(), vtinv::Error> {
             if af.is_closed() {
                 outln!(text, "no formants: the tract is closed (an area is 0)");
             } else {
-                outln!(text, "no formants below {} Hz", args.max_freq);
+                outln!(
+                    text,
+                    "no formants below {} Hz",
+                    vtinv::error::compact_number(args.max_freq)
+                );
             }
         } else {
             outln!(text, "formant  frequency_hz  bandwidth_hz");

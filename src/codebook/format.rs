@@ -126,6 +126,10 @@ pub fn validate_layout(layout: &EntryLayout) -> Result<(), CodebookError> {
         if n.is_empty() || n.len() > 256 {
             return bad(format!("name {n:?} must have 1 to 256 bytes"));
         }
+        // Names are printed (`codebook info`, error messages): no terminal control codes.
+        if n.chars().any(char::is_control) {
+            return bad(format!("name {n:?} holds control characters"));
+        }
     }
     Ok(())
 }
@@ -239,6 +243,9 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<CodebookHeader, CodebookErr
         let len = c.u16().ok_or_else(short)? as usize;
         let raw = c.take(len).ok_or_else(short)?;
         let s = std::str::from_utf8(raw).map_err(|_| bad("name is not UTF-8"))?;
+        if s.chars().any(char::is_control) {
+            return Err(bad("a muscle or point name holds control characters"));
+        }
         names.push(s.to_string());
     }
     if c.pos != c.bytes.len() {

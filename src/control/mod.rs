@@ -45,7 +45,7 @@ mod sequence;
 mod workspace;
 
 pub use hold::{hold_activation, Hold, HoldSettings};
-pub use sequence::{PhoneTarget, TargetSequence, TimedTarget};
+pub use sequence::{PhoneTarget, TargetSequence, TimedTarget, MAX_TARGETS};
 pub use workspace::{ControlPoint, MuscleWorkspace};
 
 use std::sync::atomic::{AtomicBool, Ordering};

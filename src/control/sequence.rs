@@ -117,17 +117,34 @@ fn exactly_two<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 2]
     }
 }
 
+/// Most targets in one TOML sequence: each one's hold is solved (some 20 ms of work). 2000
+/// are 15 targets a second (a fast rate of phones) over two minutes; a sequence of a
+/// target every 2 ms over a minute took 13 minutes of silent work before this limit.
+pub const MAX_TARGETS: usize = 2000;
+
 impl TargetSequence {
     /// Parse a TOML sequence, resolving phones through the speaker's table.
     pub fn from_toml(text: &str, speaker: &Speaker) -> Result<TargetSequence, ControlError> {
         let bad = |m: String| ControlError::Sequence(m);
-        let file: FileFormat = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
+        let num = crate::error::compact_number;
+        let file: FileFormat =
+            toml::from_str(text).map_err(|e| bad(crate::error::clipped_lines(&e.to_string())))?;
         if file.target.is_empty() {
             return Err(bad("no [[target]] entries".into()));
         }
+        if file.target.len() > MAX_TARGETS {
+            return Err(bad(format!(
+                "{} targets: at most {MAX_TARGETS} in one sequence (each target's hold is \
+                 solved, some 20 ms of work each; split a longer sequence)",
+                file.target.len()
+            )));
+        }
         let hold_ms = file.hold_ms.unwrap_or(250.0);
         if !(hold_ms.is_finite() && (0.0..=60_000.0).contains(&hold_ms)) {
-            return Err(bad(format!("hold_ms {hold_ms} must be in [0, 60000]")));
+            return Err(bad(format!(
+                "hold_ms {} must be in [0, 60000]",
+                num(hold_ms)
+            )));
         }
         let mut targets = Vec::new();
         let mut last = f64::NEG_INFINITY;
@@ -136,23 +153,24 @@ impl TargetSequence {
                 return Err(bad(format!(
                     "target {}: time_ms {} must be in [0, 600000]",
                     k + 1,
-                    t.time_ms
+                    num(t.time_ms)
                 )));
             }
             if t.time_ms <= last {
                 return Err(bad(format!(
                     "target {}: times must increase strictly ({} ms after {} ms)",
                     k + 1,
-                    t.time_ms,
-                    last
+                    num(t.time_ms),
+                    num(last)
                 )));
             }
             last = t.time_ms;
             let mut target = match &t.phone {
                 Some(p) => speaker.phones.get(p).cloned().ok_or_else(|| {
                     bad(format!(
-                        "target {}: unknown phone '{p}' (known: {})",
+                        "target {}: unknown phone '{}' (known: {})",
                         k + 1,
+                        crate::error::quoted_input(p),
                         speaker
                             .phones
                             .keys()

@@ -165,8 +165,10 @@ impl Estimate {
         #[derive(Deserialize)]
         struct Frame {
             time_s: f64,
+            // Read as lists and checked below: serde's `[f64; 2]` reports a third number as
+            // "trailing characters" at a column, which names neither frame nor point.
             #[serde(default)]
-            points_mm: Option<BTreeMap<String, [f64; 2]>>,
+            points_mm: Option<BTreeMap<String, Vec<f64>>>,
             #[serde(default)]
             uncertainty: Option<Uncertainty>,
         }
@@ -196,32 +198,51 @@ impl Estimate {
                 path.display()
             )));
         }
+        let num = crate::error::compact_number;
+        let mut points: Vec<Option<BTreeMap<String, [f64; 2]>>> = Vec::new();
         for (i, fr) in f.frames.iter().enumerate() {
-            for (name, p) in fr.points_mm.iter().flatten() {
-                if !p.iter().all(|v| v.abs() < MAX_ESTIMATE_COORD_MM) {
+            let Some(map) = &fr.points_mm else {
+                points.push(None);
+                continue;
+            };
+            let mut out = BTreeMap::new();
+            for (key, p) in map {
+                let name = crate::error::quoted_input(key);
+                let &[x, y] = &p[..] else {
+                    return Err(EvalError::Score(format!(
+                        "{}: frame {i}: point {name} has {} number(s); a point is [x, y] (mm)",
+                        path.display(),
+                        p.len()
+                    )));
+                };
+                if !(x.abs() < MAX_ESTIMATE_COORD_MM && y.abs() < MAX_ESTIMATE_COORD_MM) {
                     return Err(EvalError::Score(format!(
                         "{}: frame {i}: point {name} ({}, {}) mm is more than \
                          {MAX_ESTIMATE_COORD_MM} mm from the incisor",
                         path.display(),
-                        p[0],
-                        p[1]
+                        num(x),
+                        num(y)
                     )));
                 }
+                out.insert(key.clone(), [x, y]);
             }
+            points.push(Some(out));
         }
         for (i, fr) in f.frames.iter().enumerate() {
             for (name, v) in fr.uncertainty.iter().flat_map(|u| &u.points_mm) {
                 if !(v.is_finite() && (0.0..MAX_ESTIMATE_COORD_MM).contains(v)) {
                     return Err(EvalError::Score(format!(
-                        "{}: frame {i}: the uncertainty of {name} ({v} mm) is not a distance \
+                        "{}: frame {i}: the uncertainty of {} ({} mm) is not a distance \
                          in [0, {MAX_ESTIMATE_COORD_MM}) mm",
-                        path.display()
+                        path.display(),
+                        crate::error::quoted_input(name),
+                        num(*v)
                     )));
                 }
             }
         }
         let pts: Vec<Option<&BTreeMap<String, [f64; 2]>>> =
-            f.frames.iter().map(|f| f.points_mm.as_ref()).collect();
+            points.iter().map(|p| p.as_ref()).collect();
         let tracks = tracks_from_points(&times, &pts);
         let spreads: Vec<Option<&BTreeMap<String, f64>>> = f
             .frames

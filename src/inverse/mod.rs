@@ -198,6 +198,11 @@ pub struct InversionSettings {
     pub uncertainty_formant_accuracy: f64,
 }
 
+/// Largest weight, price or tolerance of [`InversionSettings`] accepted: far beyond any use
+/// (the defaults are 1e-5 to 1), and small enough that no cost it multiplies overflows to
+/// infinity (a path effort of 1e308 used to overflow and act as none).
+pub const MAX_WEIGHT: f64 = 1e6;
+
 /// Range and step of the estimated formant scale: from a tract 15 % longer than the model's
 /// to one 29 % shorter (adult female voices against the male model are about 1.2; session
 /// 22 widened the upper end from 1.20).
@@ -246,10 +251,10 @@ impl InversionSettings {
         if self
             .formant_weights
             .iter()
-            .any(|w| !(w.is_finite() && *w >= 0.0))
+            .any(|w| !(w.is_finite() && (0.0..=MAX_WEIGHT).contains(w)))
             || self.formant_weights[..3].iter().all(|w| *w == 0.0)
         {
-            return bad("formant weights must be finite, >= 0, and F1-F3 not all 0");
+            return bad("formant weights must be in [0, 1e6], and F1-F3 not all 0");
         }
         for (v, name) in [
             (self.jump_weight_per_mm2, "jump weight"),
@@ -261,9 +266,10 @@ impl InversionSettings {
             (self.relabel_penalty, "relabel penalty"),
             (self.objective_tolerance, "objective tolerance"),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
+            if !(v.is_finite() && (0.0..=MAX_WEIGHT).contains(&v)) {
                 return Err(InverseError::Settings(format!(
-                    "{name} must be finite and >= 0"
+                    "{name} {} must be in [0, {MAX_WEIGHT:e}]",
+                    crate::error::compact_number(v)
                 )));
             }
         }
@@ -388,9 +394,16 @@ impl<'a> Problem<'a> {
             }),
         )?;
         if index.is_empty() {
-            return Err(InverseError::CodebookMismatch(
-                "the codebook has no valid entries".into(),
-            ));
+            let valid = codebook.iter().filter(|e| e.flags.is_valid()).count();
+            return Err(InverseError::CodebookMismatch(if valid == 0 {
+                "the codebook has no valid entries".into()
+            } else {
+                format!(
+                    "none of its {valid} valid entries is a candidate: each has the jaw \
+                     through the upper teeth (README, \"Known defect\"); \
+                     --allow-jaw-through-teeth uses such entries"
+                )
+            }));
         }
         Ok(Problem {
             forward,

@@ -362,6 +362,12 @@ impl Speaker {
                     return err(format!("antagonist pair names unknown muscle '{n}'"));
                 }
             }
+            if a == b {
+                return err(format!(
+                    "antagonist pair ['{a}', '{b}'] names one muscle twice (a pair is two \
+                     muscles that are not strongly co-activated)"
+                ));
+            }
         }
         for (name, [ray, ring]) in &t.named_points {
             if *ray >= super::mesh::RAYS || *ring >= super::mesh::RINGS {
@@ -389,6 +395,12 @@ impl Speaker {
             }
         }
         for (phone, target) in &self.phones {
+            if *target == crate::control::PhoneTarget::default() {
+                return err(format!(
+                    "phones.{phone} has no target (give at least one of tongue_tip, \
+                     tongue_dorsum, jaw, lip_rounding)"
+                ));
+            }
             // The same bounds as the coordinates of a target sequence (30 cm = 300 mm).
             for (what, p) in [
                 ("tongue_tip", target.tongue_tip),
