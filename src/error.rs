@@ -57,13 +57,24 @@ pub fn compact_fixed(v: f64, digits: usize) -> String {
 pub const MAX_QUOTED_CHARS: usize = 80;
 
 /// A piece of a user's input for an error message: as given when short, else its first
-/// [`MAX_QUOTED_CHARS`] characters and how many more there were (a 1 MB name is not echoed).
+/// [`MAX_QUOTED_CHARS`] characters and how many more there were (a 1 MB name is not echoed);
+/// control characters escaped (`\u{1b}`), so that no input drives the terminal.
 pub fn quoted_input(text: &str) -> String {
+    let escaped = |s: &mut dyn Iterator<Item = char>| -> String {
+        s.flat_map(|c| {
+            if c.is_control() {
+                c.escape_default().collect::<Vec<char>>()
+            } else {
+                vec![c]
+            }
+        })
+        .collect()
+    };
     let n = text.chars().count();
     if n <= MAX_QUOTED_CHARS {
-        text.to_string()
+        escaped(&mut text.chars())
     } else {
-        let head: String = text.chars().take(MAX_QUOTED_CHARS).collect();
+        let head = escaped(&mut text.chars().take(MAX_QUOTED_CHARS));
         format!("{head}... ({} more characters)", n - MAX_QUOTED_CHARS)
     }
 }
@@ -94,6 +105,7 @@ mod tests {
     #[test]
     fn long_inputs_are_clipped_in_messages() {
         assert_eq!(super::quoted_input("abc"), "abc");
+        assert_eq!(super::quoted_input("a\u{1b}[31m"), "a\\u{1b}[31m");
         let long = "x".repeat(1000);
         let q = super::quoted_input(&long);
         assert!(

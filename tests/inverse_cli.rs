@@ -1128,7 +1128,9 @@ fn a_folder_is_inverted_file_by_file() {
     assert_eq!(col(&rows[1], "formant_scale"), "1.000");
     let estimate: f64 = col(&rows[1], "formant_scale_estimate").parse().unwrap();
     assert!((estimate - a["summary"]["formant_scale_estimate"].as_f64().unwrap()).abs() < 6e-4);
-    assert_eq!(col(&rows[2], "formant_scale_estimate"), "");
+    // The noise file has no usable frame: no estimate, in the CSV and in its JSON.
+    assert_eq!(col(&rows[4], "formant_scale_estimate"), "");
+    assert!(json(&one.join("noise.json"))["summary"]["formant_scale_estimate"].is_null());
     assert!(rows.iter().all(|r| r.len() == header.len()), "{summary}");
     assert_eq!(col(&rows[4], "voiced_frames"), "0");
     assert!(

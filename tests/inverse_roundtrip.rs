@@ -95,11 +95,11 @@ fn inversion_of_model_generated_speech() {
         let samples: Vec<f64> = gt.samples.iter().map(|&v| v as f64).collect();
         let track = analyse_samples(&samples, 16000, &AnalysisSettings::default()).unwrap();
         let inv = invert(&problem, &track, &settings, &|_, _, _| {}).unwrap();
-        // The model's own speaker: its formant scale is 1, and no note of a mismatch.
+        // The model's own speaker: its formant scale is 1.
         let scale = inv.summary.formant_scale_estimate.unwrap();
         println!("{label}: speaker formant scale estimate {scale:.3}");
         assert!(
-            (scale - 1.0).abs() <= MAX_OWN_SCALE_ERROR && inv.summary.speaker_mismatch().is_none(),
+            (scale - 1.0).abs() <= MAX_OWN_SCALE_ERROR,
             "{label}: the model's own speech estimated at formant scale {scale:.3}"
         );
         let (mut e_static, mut e_dyn, mut n) = (0.0, 0.0, 0usize);

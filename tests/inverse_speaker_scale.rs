@@ -28,18 +28,22 @@ fn samples() -> (Vec<f64>, u32) {
     (s, rate)
 }
 
-#[test]
-fn the_estimate_follows_a_known_factor() {
+/// The estimate of a track with the shipped codebook and the default settings.
+fn scale_of(track: &vtinv::analysis::Track) -> Option<f64> {
     let speaker = Speaker::default_male();
     let fw = ModelForward::new(&speaker).unwrap();
     let cb = common::shipped_codebook();
     let problem = Problem::new(&fw, &speaker, &cb).unwrap();
-    let settings = InversionSettings::default();
+    estimate_formant_scale(&problem, track, &InversionSettings::default()).map(|e| e.scale)
+}
+
+#[test]
+fn the_estimate_follows_a_known_factor() {
     let (samples, rate) = samples();
     let estimate = |factor: f64| {
         let declared = (rate as f64 * factor).round() as u32;
         let track = analyse_samples(&samples, declared, &AnalysisSettings::default()).unwrap();
-        estimate_formant_scale(&problem, &track, &settings).expect("usable frames")
+        scale_of(&track).expect("usable frames")
     };
     let base = estimate(1.0);
     println!("arctic_a0007 as recorded: {base:.3}");
@@ -52,6 +56,29 @@ fn the_estimate_follows_a_known_factor() {
             "factor {factor}: estimate {e:.3} / {base:.3} = {ratio:.3}"
         );
     }
+}
+
+/// A steady vowel the model cannot reach (Fant's /i/ and /u/: every frame beyond the
+/// estimator's per-frame cap at every factor) says nothing about the tract length: no
+/// estimate, so no note (session 22: both were estimated at the range's lower end, 0.85, and
+/// noted as an 18 % longer tract). Fant's /a/, within reach, is estimated near 1.
+#[test]
+fn a_steady_vowel_out_of_reach_gives_no_estimate() {
+    let estimate = |vowel: &str| {
+        let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join(format!("corpora/vowels/{vowel}_fant.wav"));
+        let (track, _) = vtinv::analysis::analyse_wav(
+            &path,
+            vtinv::analysis::ChannelSelect::Mix,
+            &AnalysisSettings::default(),
+        )
+        .unwrap();
+        scale_of(&track)
+    };
+    assert_eq!(estimate("i"), None);
+    assert_eq!(estimate("u"), None);
+    let a = estimate("a").unwrap();
+    assert!((a - 1.0).abs() < 0.05, "/a/ estimated at {a}");
 }
 
 fn write_wav(path: &std::path::Path, rate: u32) {
@@ -118,5 +145,30 @@ fn invert_notes_a_voice_far_from_the_model_speaker() {
     let male = summary["formant_scale_estimate"].as_f64().unwrap();
     assert!((0.95..1.1).contains(&male), "male estimate {male}");
     assert!(!text.contains("note: these formants"), "{text}");
+    // A folder: the note is the file's message in summary.csv, and the file is named at the end.
+    let folder = dir.join("corpus");
+    std::fs::create_dir_all(&folder).unwrap();
+    std::fs::copy(&shorter, folder.join("shorter.wav")).unwrap();
+    let out_dir = dir.join("out");
+    let o = common::vtinv(&[
+        "invert",
+        "--dir",
+        folder.to_str().unwrap(),
+        "--out-dir",
+        out_dir.to_str().unwrap(),
+        "--dynamic-iterations",
+        "0",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("note: the voice of shorter looks far from the model speaker's"),
+        "{stdout}"
+    );
+    let csv = std::fs::read_to_string(out_dir.join("summary.csv")).unwrap();
+    assert!(
+        csv.contains("these formants look like those of a vocal tract about"),
+        "{csv}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

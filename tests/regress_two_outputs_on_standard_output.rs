@@ -37,7 +37,13 @@ fn two_outputs_to_standard_output_are_refused() {
         "--svg",
         "/proc/self/fd/1",
     ]);
-    refused(&["formants", wav, "--svg", "-"]);
+    let o = common::vtinv(&["formants", wav, "--svg", "-"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("--svg - would write to standard output, where the CSV goes without --out"),
+        "{stderr}"
+    );
     refused(&["formants", wav, "--out", "/dev/fd/1", "--svg", "-"]);
     // One output on standard output is fine.
     let o = common::vtinv(&["formants", wav, "--svg", "/dev/null"]);

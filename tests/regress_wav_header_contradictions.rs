@@ -1,7 +1,8 @@
 //! Regression (session 22's input audit): WAV headers that contradict themselves were read
-//! silently: a second fmt chunk (the later one, 8 kHz, won), and a WAVE_FORMAT_EXTENSIBLE
-//! header declaring 0 or 20 valid bits in 16-bit samples. Each is now refused as not a
-//! usable WAV, with the reason.
+//! silently: a second, different fmt chunk (the later one, 8 kHz, won), and a
+//! WAVE_FORMAT_EXTENSIBLE header declaring 20 valid bits in 16-bit samples. Each is now
+//! refused as not a usable WAV, with the reason. 0 valid bits (written by some tools for
+//! "all of them") and an identical second fmt chunk still read (review of the fix).
 
 use vtinv::analysis::probe_wav;
 
@@ -59,18 +60,24 @@ fn contradictory_wav_headers_are_refused() {
     assert!(case("plain.wav", wav(&[fmt_chunk(16000, None)])).is_ok());
     assert!(case("ext16.wav", wav(&[fmt_chunk(16000, Some(16))])).is_ok());
     assert!(case("ext12.wav", wav(&[fmt_chunk(16000, Some(12))])).is_ok());
+    assert!(case("ext0.wav", wav(&[fmt_chunk(16000, Some(0))])).is_ok());
+    let same = [fmt_chunk(16000, None), fmt_chunk(16000, None)];
+    assert_eq!(
+        case("same_fmt.wav", wav(&same)).unwrap().sample_rate_hz,
+        16000
+    );
     let e = case(
         "two_fmt.wav",
         wav(&[fmt_chunk(16000, None), fmt_chunk(8000, None)]),
     );
-    assert!(e.unwrap_err().to_string().contains("two fmt chunks"));
-    for valid in [0u16, 20] {
-        let e = case("ext_bad.wav", wav(&[fmt_chunk(16000, Some(valid))])).unwrap_err();
-        assert!(
-            e.to_string()
-                .contains(&format!("{valid} valid bits in 16-bit samples")),
-            "{e}"
-        );
-    }
+    assert!(e
+        .unwrap_err()
+        .to_string()
+        .contains("two fmt chunks that differ"));
+    let e = case("ext20.wav", wav(&[fmt_chunk(16000, Some(20))])).unwrap_err();
+    assert!(
+        e.to_string().contains("20 valid bits in 16-bit samples"),
+        "{e}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

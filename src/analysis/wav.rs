@@ -182,10 +182,6 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
         let body = pos + 8;
         match &id {
             b"fmt " => {
-                // A second fmt chunk would silently decide the format; the file is corrupt.
-                if fmt.is_some() {
-                    return Err(not_wav(path, "two fmt chunks"));
-                }
                 if size < 16 {
                     return Err(not_wav(
                         path,
@@ -224,10 +220,12 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
                             "WAVE_FORMAT_EXTENSIBLE fmt chunk shorter than 40 bytes",
                         ));
                     }
-                    // The valid bits per sample must fit the container (0 or 20 in a
-                    // 16-bit container is a corrupt header, not a format to guess).
+                    tag = le16(&buf[24..26]);
+                    // For PCM and float the valid bits must fit the container: 20 in 16-bit
+                    // samples is a corrupt header. 0 means all of them (some writers, e.g.
+                    // Pro Tools, put it there; hound and FFmpeg read such files too).
                     let valid_bits = le16(&buf[18..20]);
-                    if valid_bits == 0 || valid_bits > bits {
+                    if (tag == 1 || tag == 3) && valid_bits > bits {
                         return Err(not_wav(
                             path,
                             format!(
@@ -236,9 +234,14 @@ fn probe_open(file: &mut File, len: u64, path: &Path) -> Result<AudioInfo, Analy
                             ),
                         ));
                     }
-                    tag = le16(&buf[24..26]);
                 }
-                fmt = Some((tag, channels, rate, align, bits));
+                // A second fmt chunk that differs would silently decide the format: the file
+                // is corrupt (an identical copy is harmless).
+                let this = (tag, channels, rate, align, bits);
+                if fmt.is_some_and(|f| f != this) {
+                    return Err(not_wav(path, "two fmt chunks that differ"));
+                }
+                fmt = Some(this);
                 pos = next_chunk(file, path, body, size, len)?;
             }
             b"data" => {

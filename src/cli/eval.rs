@@ -256,6 +256,17 @@ fn invert_wav(shared: &Shared, wav: &Path, settings: &AnalysisSettings) -> Resul
             wav.display()
         )));
     }
+    if let (Some(_), Some(estimate)) = (
+        inv.summary.speaker_mismatch(),
+        inv.summary.formant_scale_estimate,
+    ) {
+        eprintln!(
+            "warning: {}: speaker formant scale estimate {estimate:.3}: the voice is far from the \
+             model speaker's, so the inversion, and its scores, fit it poorly (see the note of \
+             `vtinv invert` on this recording)",
+            wav.display()
+        );
+    }
     Ok(Estimate::from_inversion(&inv))
 }
 

@@ -86,14 +86,24 @@ pub fn run(args: FormantsArgs) -> Result<(), vtinv::Error> {
     // Everything that can be wrong with the input is found before any output file exists.
     let mut inputs: Vec<(&str, Option<&Path>)> = vec![("INPUT", Some(&args.input))];
     inputs.extend(candidates.iter().map(|c| ("--labels", Some(c.as_path()))));
+    // Without --out the CSV goes to standard output: no other output may go there.
+    if args.out.is_none() {
+        for (option, path) in [("--svg", &args.svg), ("--segments", &args.segments)] {
+            let to_stdout = |p: &&Path| vtinv::io::standard_stream(p) == Some("standard output");
+            if let Some(p) = path.as_deref().filter(to_stdout) {
+                return Err(vtinv::Error::InvalidArgument(format!(
+                    "{option} {} would write to standard output, where the CSV goes without \
+                     --out: give --out FILE",
+                    p.display()
+                )));
+            }
+        }
+    }
     super::check_files(
         &inputs,
         &[
             // Without --out the CSV goes to standard output.
-            match &args.out {
-                Some(out) => ("--out", Some(out.as_path())),
-                None => ("the CSV (no --out)", Some(Path::new("-"))),
-            },
+            ("--out", args.out.as_deref()),
             ("--svg", args.svg.as_deref()),
             ("--segments", args.segments.as_deref()),
         ],

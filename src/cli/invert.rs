@@ -401,27 +401,8 @@ pub(super) fn summary(inv: &Inversion, input: &Path, duration_s: f64) -> String 
     if s.formant_scale != 1.0 {
         outln!(text, "  speaker formant scale: {:.3}", s.formant_scale);
     }
-    if let (Some(ratio), Some(estimate)) = (s.speaker_mismatch(), s.formant_scale_estimate) {
-        // A shorter tract's formants also need a higher analysis ceiling.
-        let (pct, which, ceiling) = if ratio > 1.0 {
-            let low = inv.analysis_max_formant_hz.is_none_or(|hz| hz <= 5000.0);
-            let hint = if low {
-                " (and --max-formant auto a higher analysis ceiling)"
-            } else {
-                ""
-            };
-            (100.0 * (1.0 - 1.0 / ratio), "shorter", hint)
-        } else {
-            (100.0 * (1.0 / ratio - 1.0), "longer", "")
-        };
-        outln!(
-            text,
-            "  note: these formants look like those of a vocal tract about {pct:.0} % {which} \
-             than the one assumed (speaker formant scale {estimate:.3} estimated, {:.3} used; \
-             the model is one adult male speaker): the shapes are likely wrong; \
-             --formant-scale auto normalises the formants to the estimate{ceiling}",
-            s.formant_scale
-        );
+    if let Some(note) = inv.speaker_note() {
+        outln!(text, "  note: {note}");
     }
     outln!(
         text,

@@ -71,6 +71,8 @@ struct FileDone {
     /// Its rows of `segments.csv` (with the file column), when it has labels.
     segment_rows: Vec<u8>,
     inverted_seconds: f64,
+    /// Its speaker formant scale estimate is far from the scale used (`Inversion::speaker_note`).
+    far_from_model_speaker: bool,
 }
 
 /// Why a file gave nothing: its input (the file is skipped), or writing its outputs (the
@@ -112,7 +114,11 @@ fn summary_row(file: &str, inv: &Inversion, duration_s: f64, labels: Option<&Pat
         fmt_opt(s.formant_scale_estimate, 3)
     );
     let labels = labels.map_or(String::new(), |p| p.display().to_string());
-    let note = s.note.clone().unwrap_or_default();
+    let note = [s.note.clone(), inv.speaker_note()]
+        .into_iter()
+        .flatten()
+        .collect::<Vec<_>>()
+        .join("; ");
     row += &format!(",{},{}", csv_phone(&labels), csv_phone(&note));
     row
 }
@@ -196,6 +202,7 @@ fn invert_one(sh: &Shared<'_>, wav: &Path, candidates: &[PathBuf]) -> Result<Fil
         summary_row: summary_row(&stem, &inv, info.duration_s(), labels_path.as_deref()),
         segment_rows,
         inverted_seconds: info.duration_s(),
+        far_from_model_speaker: inv.summary.speaker_mismatch().is_some(),
     })
 }
 
@@ -335,6 +342,7 @@ pub fn run(args: &InvertArgs) -> Result<Completion, Error> {
         format!("file,{}\n", inverse::output::segment_articulation_header()).into_bytes();
     let (mut ok, mut seconds) = (0usize, 0.0f64);
     let mut skipped: Vec<String> = Vec::new();
+    let mut far: Vec<String> = Vec::new();
     let mut rows: Vec<(PathBuf, Result<FileDone, FileError>)> =
         wavs.iter().cloned().zip(results).collect();
     rows.extend(not_files.iter().map(|p| {
@@ -348,6 +356,9 @@ pub fn run(args: &InvertArgs) -> Result<Completion, Error> {
             Ok(done) => {
                 summary += &done.summary_row;
                 segments.extend_from_slice(&done.segment_rows);
+                if done.far_from_model_speaker {
+                    far.push(stem.clone());
+                }
                 ok += 1;
                 seconds += done.inverted_seconds;
             }
@@ -384,6 +395,13 @@ pub fn run(args: &InvertArgs) -> Result<Completion, Error> {
     );
     if !skipped.is_empty() {
         text += &format!("  skipped: {}\n", skipped.join(", "));
+    }
+    if !far.is_empty() {
+        text += &format!(
+            "  note: the voice of {} looks far from the model speaker's (their speaker formant \
+             scale estimate; see summary.csv's message): --formant-scale auto normalises it\n",
+            far.join(", ")
+        );
     }
     text += &format!(
         "  time taken: {elapsed:.2} s ({:.2} x real time)\n",

@@ -118,8 +118,9 @@ fn exactly_two<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 2]
 }
 
 /// Most targets in one TOML sequence: each one's hold is solved (some 20 ms of work). 2000
-/// are 15 targets a second (a fast rate of phones) over two minutes; a sequence of a
-/// target every 2 ms over a minute took 13 minutes of silent work before this limit.
+/// are 33 targets a second over the longest sequence `articulate` runs (60 s), twice a
+/// fast rate of phones; a sequence of a target every 2 ms over a minute took 13 minutes of
+/// silent work before this limit.
 pub const MAX_TARGETS: usize = 2000;
 
 impl TargetSequence {
@@ -210,8 +211,9 @@ impl TargetSequence {
                 }
                 Some(r) => {
                     return Err(bad(format!(
-                        "target {}: lip_rounding {r} must be in [0, 1]",
-                        k + 1
+                        "target {}: lip_rounding {} must be in [0, 1]",
+                        k + 1,
+                        num(r)
                     )))
                 }
                 None => {}

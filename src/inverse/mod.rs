@@ -503,7 +503,9 @@ pub fn invert(
         )));
     }
     let estimate = estimate_formant_scale(problem, track, settings);
-    let scale = settings.formant_scale.unwrap_or(estimate.unwrap_or(1.0));
+    let scale = settings
+        .formant_scale
+        .unwrap_or(estimate.map_or(1.0, |e| e.scale));
     let scaled = scaled_track(track, scale);
     let cands = candidates::frame_candidates(problem, &scaled, settings);
     let path = candidates::best_path(problem, &scaled, &cands, settings);
@@ -522,7 +524,12 @@ pub fn invert(
         )?;
     }
     output::unscale(&mut inversion, track, scale);
-    inversion.summary.formant_scale_estimate = estimate;
+    inversion.summary.formant_scale_estimate = estimate.map(|e| e.scale);
+    inversion.summary.formant_scale_evidence = estimate.map(|e| {
+        let used = formant_scale_cost(problem, track, settings, scale).unwrap_or(e.cost);
+        // (A perfect fit at the estimate has cost 0: the ratio is capped, not infinite.)
+        (used / e.cost.max(1e-12)).clamp(1.0, 1e6)
+    });
     Ok(inversion)
 }
 
@@ -563,23 +570,81 @@ fn scaled_track(track: &Track, scale: f64) -> Track {
     t
 }
 
-/// The speaker's formant scale: the factor of [`SCALE_RANGE`] whose scaled formants the
-/// codebook explains best, i.e. the smallest sum over usable frames of the nearest
-/// candidate's formant cost (capped at [`SCALE_COST_CAP`] per frame). Deterministic; `None`
-/// when no frame is usable. Measured on arctic_a0007 played at other sample rates (every
-/// frequency times a known factor, `tests/inverse_speaker_scale.rs`): the estimate follows
-/// factors of 0.9-1.3 to within 3 % (arctic_a0007 itself: 1.045).
+/// A speaker formant scale estimate ([`estimate_formant_scale`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScaleEstimate {
+    /// The factor of [`SCALE_RANGE`] whose divided formants the codebook explains best.
+    pub scale: f64,
+    /// Its scale-fit cost ([`formant_scale_cost`]).
+    pub cost: f64,
+}
+
+/// The usable frames of a track (those the candidate search takes).
+fn usable_frames(track: &Track) -> Vec<&crate::analysis::Frame> {
+    track
+        .frames
+        .iter()
+        .filter(|f| candidates::usable(f))
+        .collect()
+}
+
+fn scale_fit_cost(
+    problem: &Problem<'_>,
+    frames: &[&crate::analysis::Frame],
+    settings: &InversionSettings,
+    scale: f64,
+) -> f64 {
+    frames
+        .iter()
+        .map(|f| {
+            let m = f.formants_hz.map(|v| v.map(|x| x / scale));
+            let q = [
+                m[0].unwrap_or(0.0),
+                m[1].unwrap_or(0.0),
+                m[2].unwrap_or(0.0),
+            ];
+            problem
+                .index
+                .knn(q, 4)
+                .iter()
+                .map(|&(e, _)| {
+                    let ef = problem.codebook.entry(e).formants;
+                    let model = [ef[0] as f64, ef[1] as f64, ef[2] as f64, ef[3] as f64];
+                    candidates::formant_cost(&model, &m, &settings.formant_weights)
+                })
+                .fold(SCALE_COST_CAP, f64::min)
+        })
+        .sum::<f64>()
+}
+
+/// How well the codebook explains the track's formants divided by `scale`: the sum over
+/// usable frames of the nearest candidate's formant cost, each capped at
+/// [`SCALE_COST_CAP`]; `None` when no frame is usable.
+pub fn formant_scale_cost(
+    problem: &Problem<'_>,
+    track: &Track,
+    settings: &InversionSettings,
+    scale: f64,
+) -> Option<f64> {
+    let frames = usable_frames(track);
+    (!frames.is_empty()).then(|| scale_fit_cost(problem, &frames, settings, scale))
+}
+
+/// The speaker's formant scale: the factor of [`SCALE_RANGE`] with the lowest
+/// [`formant_scale_cost`]. Deterministic; `None` when no frame is usable, or when the cost
+/// is the same at every factor (every frame beyond the cap throughout: a steady vowel the
+/// model cannot reach says nothing about the tract length; session 22 found Fant's /i/ and
+/// /u/ estimated at the range's lower end that way). Measured on arctic_a0007 played at
+/// other sample rates (every frequency times a known factor,
+/// `tests/inverse_speaker_scale.rs`): the estimate follows factors of 0.9-1.3 to within 3 %
+/// (arctic_a0007 itself: 1.045).
 pub fn estimate_formant_scale(
     problem: &Problem<'_>,
     track: &Track,
     settings: &InversionSettings,
-) -> Option<f64> {
+) -> Option<ScaleEstimate> {
     use rayon::prelude::*;
-    let frames: Vec<&crate::analysis::Frame> = track
-        .frames
-        .iter()
-        .filter(|f| candidates::usable(f))
-        .collect();
+    let frames = usable_frames(track);
     if frames.is_empty() {
         return None;
     }
@@ -587,31 +652,14 @@ pub fn estimate_formant_scale(
     let n = ((hi - lo) / step).round() as usize + 1;
     let costs: Vec<f64> = (0..n)
         .into_par_iter()
-        .map(|i| {
-            let s = lo + step * i as f64;
-            frames
-                .iter()
-                .map(|f| {
-                    let m = f.formants_hz.map(|v| v.map(|x| x / s));
-                    let q = [
-                        m[0].unwrap_or(0.0),
-                        m[1].unwrap_or(0.0),
-                        m[2].unwrap_or(0.0),
-                    ];
-                    problem
-                        .index
-                        .knn(q, 4)
-                        .iter()
-                        .map(|&(e, _)| {
-                            let ef = problem.codebook.entry(e).formants;
-                            let model = [ef[0] as f64, ef[1] as f64, ef[2] as f64, ef[3] as f64];
-                            candidates::formant_cost(&model, &m, &settings.formant_weights)
-                        })
-                        .fold(SCALE_COST_CAP, f64::min)
-                })
-                .sum::<f64>()
-        })
+        .map(|i| scale_fit_cost(problem, &frames, settings, lo + step * i as f64))
         .collect();
     let best = (0..n).fold(0, |b, i| if costs[i] < costs[b] { i } else { b });
-    Some(lo + step * best as f64)
+    if costs.iter().all(|&c| c == costs[best]) {
+        return None;
+    }
+    Some(ScaleEstimate {
+        scale: lo + step * best as f64,
+        cost: costs[best],
+    })
 }

@@ -136,6 +136,11 @@ pub struct InversionSummary {
     /// the scale used ([`InversionSummary::speaker_mismatch`]) was most likely inverted with
     /// the wrong tract length. `None` when no frame was usable.
     pub formant_scale_estimate: Option<f64>,
+    /// How much better the estimate explains the formants than the scale used: the ratio of
+    /// their [`super::formant_scale_cost`]s (at least 1; 1 when the estimate was used).
+    /// A far estimate on weak evidence is not reported as a mismatch (see
+    /// [`SPEAKER_MISMATCH_EVIDENCE`]).
+    pub formant_scale_evidence: Option<f64>,
     /// Static frames whose jaw is through the upper teeth ([`InversionFrame::jaw_through_teeth_mm`]
     /// above [`JAW_THROUGH_TEETH_REPORT_MM`]), and the largest closure of any (mm).
     pub jaw_through_teeth_frames: usize,
@@ -684,6 +689,7 @@ pub fn assemble(
             elapsed_s: 0.0,
             formant_scale: 1.0,
             formant_scale_estimate: None,
+            formant_scale_evidence: None,
             jaw_through_teeth_frames: through.len(),
             fast_tongue_transitions: speeds
                 .iter()
@@ -714,14 +720,67 @@ pub fn assemble(
 /// speech; an adult female voice is typically 15-20 % above a male one.
 pub const SPEAKER_MISMATCH_RATIO: f64 = 1.12;
 
+/// Least [`InversionSummary::formant_scale_evidence`] of a reported mismatch: the estimate
+/// must explain the formants at least 10 % better than the scale used. Measured (session
+/// 22, scale used 1): arctic_a0007 at 1.15, 1.2, 1.3 and 1.5 times its frequencies 1.23,
+/// 1.25, 1.14 and 1.13; the recording as it is 1.07 (estimate 1.045); Fant's /a/ 1.58
+/// (estimate 1.025, no mismatch).
+pub const SPEAKER_MISMATCH_EVIDENCE: f64 = 1.1;
+
 impl InversionSummary {
     /// The estimated speaker formant scale over the one used, when it lies outside
-    /// [1 / [`SPEAKER_MISMATCH_RATIO`], [`SPEAKER_MISMATCH_RATIO`]] (above 1: the recording's
-    /// tract looks shorter than the one assumed, as a female or child voice against the
-    /// male model).
+    /// [1 / [`SPEAKER_MISMATCH_RATIO`], [`SPEAKER_MISMATCH_RATIO`]] on evidence of at least
+    /// [`SPEAKER_MISMATCH_EVIDENCE`] (above 1: the recording's tract looks shorter than the
+    /// one assumed, as a female or child voice against the male model).
     pub fn speaker_mismatch(&self) -> Option<f64> {
+        if self.formant_scale_evidence? < SPEAKER_MISMATCH_EVIDENCE {
+            return None;
+        }
         let ratio = self.formant_scale_estimate? / self.formant_scale;
         (!(1.0 / SPEAKER_MISMATCH_RATIO..=SPEAKER_MISMATCH_RATIO).contains(&ratio)).then_some(ratio)
+    }
+}
+
+impl Inversion {
+    /// A note for the user when the recording's speaker formant scale estimate is far from
+    /// the one used ([`InversionSummary::speaker_mismatch`]): how much shorter or longer the
+    /// recording's tract looks, and what to do. An estimate at an end of
+    /// [`super::SCALE_RANGE`] is given as a bound (the true factor may lie beyond).
+    pub fn speaker_note(&self) -> Option<String> {
+        let s = &self.summary;
+        let ratio = s.speaker_mismatch()?;
+        let estimate = s.formant_scale_estimate?;
+        let (lo, hi, step) = super::SCALE_RANGE;
+        let bound = if estimate >= hi - step / 2.0 {
+            "at least "
+        } else if estimate <= lo + step / 2.0 {
+            "at most "
+        } else {
+            ""
+        };
+        let (pct, which) = if ratio > 1.0 {
+            (100.0 * (1.0 - 1.0 / ratio), "shorter")
+        } else {
+            (100.0 * (1.0 / ratio - 1.0), "longer")
+        };
+        // A shorter tract's formants also need a higher analysis ceiling.
+        let ceiling = if ratio > 1.0 && self.analysis_max_formant_hz.is_none_or(|hz| hz <= 5000.0) {
+            " (with --max-formant 5500, the usual analysis ceiling for a woman's voice)"
+        } else {
+            ""
+        };
+        let amount = if bound.is_empty() {
+            "about"
+        } else {
+            "at least"
+        };
+        Some(format!(
+            "these formants look like those of a vocal tract {amount} {pct:.0} % {which} than \
+             the one assumed (speaker formant scale {bound}{estimate:.3} estimated, {:.3} used; \
+             the model is one adult male speaker): the shapes are likely wrong; \
+             --formant-scale auto normalises the formants to the estimate{ceiling}",
+            s.formant_scale
+        ))
     }
 }
 

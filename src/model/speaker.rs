@@ -397,8 +397,9 @@ impl Speaker {
         for (phone, target) in &self.phones {
             if *target == crate::control::PhoneTarget::default() {
                 return err(format!(
-                    "phones.{phone} has no target (give at least one of tongue_tip, \
-                     tongue_dorsum, jaw, lip_rounding)"
+                    "phones.{} has no target (give at least one of tongue_tip, \
+                     tongue_dorsum, jaw, lip_rounding)",
+                    crate::error::quoted_input(phone)
                 ));
             }
             // The same bounds as the coordinates of a target sequence (30 cm = 300 mm).
