@@ -833,3 +833,30 @@ fn a_failing_stdout_is_an_error_and_leaves_no_report() {
     );
     assert!(!out.exists());
 }
+
+/// A voice far from the model speaker (the first task's audio declared at 1.2 times its
+/// sample rate: every frequency 20 % up) is inverted and scored with a warning saying so
+/// (session 22); the task's own audio gets none.
+#[test]
+fn a_voice_far_from_the_model_speaker_is_warned_about() {
+    let f = fixture();
+    let w = work_dir("far_voice");
+    let scaled = w.join("tp001_shorter_tract.wav");
+    let rate = (f.rate as f64 * 1.2).round() as u32;
+    vtinv::acoustics::write_wav(&scaled, &f.samples, rate).unwrap();
+    let (txy, pal) = (speaker_file("tp001.txy"), speaker_file("PAL.DAT"));
+    let warning = "speaker formant scale estimate";
+    let (_, stderr) = run_ok(&[
+        "eval",
+        "--txy",
+        s(&txy),
+        "--wav",
+        s(&scaled),
+        "--pal",
+        s(&pal),
+    ]);
+    assert!(stderr.contains(warning), "{stderr}");
+    let own = speaker_file("tp001.wav");
+    let (_, stderr) = run_ok(&["eval", "--txy", s(&txy), "--wav", s(&own), "--pal", s(&pal)]);
+    assert!(!stderr.contains(warning), "{stderr}");
+}
